@@ -75,12 +75,18 @@ def configure() -> str:
         # Too late to pick: keep whatever mujoco bound to, and make it explicit.
         platform = os.environ.get("PYOPENGL_PLATFORM", "").lower()
         return platform or "glfw"
+    name = select(CANDIDATES, probe)
+    os.environ["MUJOCO_GL"] = name
+    os.environ["PYOPENGL_PLATFORM"] = name
+    return name
+
+
+def select(candidates, probe_fn) -> str:
+    """The first of ``candidates`` whose ``probe_fn(name).ok``; else :class:`BackendError`."""
     failures = []
-    for name in CANDIDATES:
-        result = probe(name)
+    for name in candidates:
+        result = probe_fn(name)
         if result.ok:
-            os.environ["MUJOCO_GL"] = name
-            os.environ["PYOPENGL_PLATFORM"] = name
             return name
         failures.append(result)
     raise BackendError(_explain(failures))
@@ -89,7 +95,8 @@ def configure() -> str:
 def _explain(failures: list[Probe]) -> str:
     lines = ["No headless OpenGL backend could create a context. Tried, in order:"]
     for f in failures:
-        lines.append(f"  - {f.name}: {f.reason}\n      provided by: {SYSTEM_PACKAGES[f.name]}")
+        lines.append(f"  - {f.name}: {f.reason}\n      provided by: "
+                     f"{SYSTEM_PACKAGES.get(f.name, 'see the MuJoCo documentation')}")
     lines.append("Install one of these packages, or set MUJOCO_GL to a backend that works "
                  "(egl, osmesa, glfw).")
     return "\n".join(lines)

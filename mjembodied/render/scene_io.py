@@ -5,11 +5,14 @@ every file it references is copied into the output folder (paths are resolved th
 compiler's ``assetdir`` / ``meshdir`` / ``texturedir`` and must stay inside the source
 folder), and every named 2D texture is replaced by an image file holding the model's current
 texels. PNG is lossless, so a PNG-saved scene renders pixel-identical images to the live
-model; JPEG (``quality``) is there to measure what compression costs an attack.
+model. ``image_format="jpeg"`` is there to measure what compression costs an attack (the
+paper saved JPGs): MuJoCo 4.0.1 loads only PNG/KTX texture files, so the texels are put
+through a JPEG encode/decode at ``quality`` and the decoded pixels are stored as PNG.
 """
 
 from __future__ import annotations
 
+import io
 import os
 import shutil
 import tempfile
@@ -28,7 +31,7 @@ _TEXEL_ATTRS = ("builtin", "rgb1", "rgb2", "mark", "markrgb", "random", "width",
                 "fileleft", "fileup", "filedown", "filefront", "fileback")
 _FILE_TAGS = {"mesh": "meshdir", "skin": "meshdir", "hfield": "texturedir",
               "texture": "texturedir"}
-IMAGE_FORMATS = {"png": ".png", "jpeg": ".jpg", "jpg": ".jpg"}
+IMAGE_FORMATS = ("png", "jpeg", "jpg")
 # Files that belong to a scene folder without being referenced by the MJCF.
 SIDECARS = ("house.json",)
 
@@ -61,13 +64,13 @@ def _save_image(texels: np.ndarray, path: Path, image_format: str, quality: int)
     u8 = np.round(texels * 255.0).astype(np.uint8)
     mode = {1: "L", 3: "RGB", 4: "RGBA"}[u8.shape[2]]
     img = Image.fromarray(u8[..., 0] if mode == "L" else u8, mode)
-    if image_format == "png":
-        write_atomic(path, lambda tmp: img.save(tmp, format="PNG"))
-    else:
+    if image_format != "png":
         if mode == "RGBA":
             raise ValueError(f"{path.name}: JPEG cannot store an alpha channel; use PNG")
-        write_atomic(path, lambda tmp: img.save(tmp, format="JPEG", quality=quality,
-                                                 subsampling=0))
+        buf = io.BytesIO()
+        img.save(buf, format="JPEG", quality=quality)
+        img = Image.open(buf).convert(mode)
+    write_atomic(path, lambda tmp: img.save(tmp, format="PNG"))
 
 
 def save_scene(xml_path, model: mujoco.MjModel, out_dir, image_format: str = "png",
@@ -102,7 +105,6 @@ def save_scene(xml_path, model: mujoco.MjModel, out_dir, image_format: str = "pn
             compiler.attrib.pop(k, None)
 
     live = set(texture_names(model))
-    ext = IMAGE_FORMATS[image_format]
     for el in root.iter():
         if el.tag not in _FILE_TAGS:
             continue
@@ -110,7 +112,7 @@ def save_scene(xml_path, model: mujoco.MjModel, out_dir, image_format: str = "pn
         if el.tag == "texture" and name in live and el.get("type", "2d") == "2d":
             for attr in _TEXEL_ATTRS:
                 el.attrib.pop(attr, None)
-            rel = f"textures/{name}{ext}"
+            rel = f"textures/{name}.png"
             _save_image(get_texture(model, name), inside(out_dir, rel), image_format, quality)
             el.set("file", rel)
             continue
