@@ -1,0 +1,18 @@
+"""Trained embodied agents: PACMAN, NAV-GRU, NAV-React, VIS-VGG navigators; QA and EVR models.
+
+``mjembodied.agents.load(name)`` returns a ready model from its shipped checkpoint for
+``pacman``, ``nav-gru``, ``nav-react``, ``vis-vgg``, ``qa``, ``evr`` (and the blind baseline
+``qa-question-only``). Every model takes frames as float ``(N, 3, H, W)`` (or ``(N, H, W, 3)``)
+tensors in [0, 1] and offers ``logits(frames, ...)`` (differentiable, for attacks),
+``features(frames, layer=NAME)`` and ``layer_names``; navigators ``initial_state(question)``
+and ``act(observation, state) -> (action, state)``; QA / EVR ``answer(frames, question)``.
+"""
+
+from .checkpoint import CheckpointError, load_checkpoint, read_checkpoint, save_checkpoint
+from .navigators import ACTIONS, Navigator
+from .answerers import EVRModel, QAModel, QuestionOnlyModel
+from .registry import NAVIGATORS, available, build, checkpoint_path, load
+
+__all__ = ["load", "available", "build", "checkpoint_path", "NAVIGATORS", "ACTIONS", "Navigator",
+           "QAModel", "EVRModel", "QuestionOnlyModel", "CheckpointError", "save_checkpoint",
+           "load_checkpoint", "read_checkpoint"]

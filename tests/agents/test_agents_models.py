@@ -1,0 +1,108 @@
+"""Model shapes, the frame contract and gradients from loss to input frames."""
+
+import numpy as np
+import pytest
+import torch
+
+from mjembodied import agents
+from mjembodied.agents.frames import as_frames
+
+WORDS = ["<pad>", "<unk>", "what", "color", "is", "the", "sofa", "room", "located", "in"]
+LABELS = ["red", "blue", "green", "kitchen"]
+ALL = agents.available()
+
+
+def _build(name):
+    torch.manual_seed(0)
+    return agents.build(name, words=WORDS, labels=LABELS if name not in agents.NAVIGATORS else None)
+
+
+@pytest.mark.parametrize("name", ALL)
+def test_logits_shape_and_gradient_to_frames(name):
+    model = _build(name).eval()
+    frames = torch.rand(5, 224, 224, 3, requires_grad=True)  # channel-last, as the proxy renders
+    logits = model.logits(frames, "what color is the sofa")
+    expected = (5, 4) if name in agents.NAVIGATORS else (1, len(LABELS))
+    assert logits.shape == expected
+    loss = torch.nn.functional.cross_entropy(logits, torch.zeros(logits.shape[0], dtype=torch.long))
+    loss.backward()
+    if name == "qa-question-only":
+        assert frames.grad is None  # the blind baseline never looks
+    else:
+        assert frames.grad is not None and frames.grad.abs().sum() > 0
+        assert torch.isfinite(frames.grad).all()
+
+
+@pytest.mark.parametrize("name", [n for n in ALL if n != "qa-question-only"])
+def test_named_layer_features_are_in_the_logits_graph(name):
+    model = _build(name).eval()
+    layer = model.layer_names[-1]
+    frames = torch.rand(3, 3, 224, 224)
+    maps = model.features(frames, layer=layer)
+    assert maps.ndim == 4 and maps.shape[0] == 3
+    logits, maps2 = model.logits(frames, "what color is the sofa", return_features=layer)
+    assert torch.allclose(maps, maps2)
+    grad = torch.autograd.grad(logits[..., 0].sum(), maps2)[0]  # what Grad-CAM needs
+    assert grad.shape == maps2.shape and grad.abs().sum() > 0
+    with pytest.raises(ValueError, match="unknown layer"):
+        model.features(frames, layer="conv9")
+
+
+def test_eqa_cnn_is_the_paper_architecture():
+    enc = _build("pacman").encoder
+    convs = [m for m in enc.modules() if isinstance(m, torch.nn.Conv2d)]
+    assert [c.out_channels for c in convs] == [8, 16, 32, 32]
+    assert all(c.kernel_size == (5, 5) for c in convs)
+    assert sum(isinstance(m, torch.nn.BatchNorm2d) for m in enc.modules()) == 4
+    assert enc(torch.rand(2, 3, 224, 224)).shape == (2, 32, 10, 10)
+    q = _build("pacman").question
+    assert q.lstm.num_layers == 2 and q.lstm.hidden_size == 64
+
+
+def test_frame_layouts_agree_and_bad_frames_raise():
+    x = torch.rand(2, 3, 224, 224)
+    assert torch.equal(as_frames(x), as_frames(x.permute(0, 2, 3, 1)))
+    u8 = (np.random.default_rng(0).random((224, 224, 3)) * 255).astype(np.uint8)
+    assert torch.allclose(as_frames(u8)[0], torch.from_numpy(u8).permute(2, 0, 1).float() / 255)
+    assert as_frames(torch.rand(1, 3, 64, 80)).shape == (1, 3, 224, 224)
+    with pytest.raises(ValueError, match="\\[0, 1\\]"):
+        as_frames(torch.full((1, 3, 8, 8), 2.0))
+    with pytest.raises(ValueError, match="colour channels"):
+        as_frames(torch.rand(1, 4, 8, 8))
+    with pytest.raises(ValueError, match="NaN"):
+        as_frames(torch.full((1, 3, 8, 8), float("nan")))
+
+
+def test_pacman_controller_repeats_forward_at_most_five_times():
+    model = _build("pacman").eval()
+    with torch.no_grad():  # force: planner always forward, controller always repeat
+        model.planner_head.bias.copy_(torch.tensor([50.0, 0, 0, 0]))
+        model.controller[-1].bias.copy_(torch.tensor([0.0, 50.0]))
+    state = model.initial_state("what color is the sofa")
+    planner_calls = []
+    orig = model.planner_step
+    model.planner_step = lambda *a: (planner_calls.append(1), orig(*a))[1]
+    actions = []
+    for _ in range(12):
+        a, state = model.act(np.zeros((224, 224, 3), np.uint8), state)
+        actions.append(a)
+    assert actions == [0] * 12
+    assert len(planner_calls) == 3  # steps 1, 6, 11: five forwards per planner decision
+
+
+def test_react_has_no_memory():
+    model = _build("nav-react").eval()
+    frame = np.random.default_rng(1).integers(0, 255, (224, 224, 3), dtype=np.uint8)
+    s = model.initial_state("what color is the sofa")
+    a1, s = model.act(frame, s)
+    for _ in range(3):
+        a, s = model.act(np.zeros_like(frame), s)
+    a2, _ = model.act(frame, s)
+    assert a1 == a2
+    assert not any(isinstance(m, (torch.nn.LSTM, torch.nn.GRUCell, torch.nn.LSTMCell))
+                   for n, m in model.named_modules() if not n.startswith("question"))
+
+
+def test_unknown_names_suggest():
+    with pytest.raises(ValueError, match="pacman"):
+        agents.load("pacmann")
