@@ -10,7 +10,9 @@ registry never keeps a renderer or a physics alive.
 from __future__ import annotations
 
 import atexit
+import concurrent.futures.thread  # noqa: F401  (its exit hook must be registered before ours)
 import functools
+import threading
 import weakref
 from typing import Callable, Iterator
 
@@ -50,13 +52,21 @@ def _call_in_physics(contexts, fn, *args):
 
 
 @atexit.register
-def _close_all() -> None:
+def _close_renderers() -> None:
     # Contexts left to die at interpreter exit print EGL/OSMesa tracebacks; close them first
     # (atexit runs LIFO, so this runs before the GL backends' own exit hooks).
     for renderer in list(_renderers):
         renderer.close()
+
+
+def _free_physics() -> None:
+    # dm_control renders OSMesa contexts on a worker thread whose pool is shut down before
+    # atexit hooks run; free tracked physics before that (threading exit hooks run LIFO).
     for physics in list(_physics):
         try:
             physics.free()
         except Exception:  # noqa: BLE001 - best effort at exit
             pass
+
+
+threading._register_atexit(_free_physics)

@@ -18,6 +18,17 @@ assert r.render(d).std() > 0
 print(os.environ["MUJOCO_GL"])
 """
 
+TRACKED_PHYSICS_AND_EXIT = """
+import mjembodied, os
+from dm_control import mujoco as dm_mujoco
+from mjembodied.render import track_physics
+p = dm_mujoco.Physics.from_xml_string('<mujoco><worldbody><light pos="0 0 2"/>'
+                                      '<geom type="sphere" size=".3"/></worldbody></mujoco>')
+track_physics(p)
+assert p.render(32, 32).std() > 0
+print(os.environ["MUJOCO_GL"])
+"""
+
 
 def _run(code, **env_overrides):
     env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "PYOPENGL_PLATFORM")}
@@ -26,9 +37,11 @@ def _run(code, **env_overrides):
                           text=True, timeout=120)
 
 
+@pytest.mark.parametrize("code", [RENDER_AND_EXIT, TRACKED_PHYSICS_AND_EXIT],
+                         ids=["renderer", "dm_control"])
 @pytest.mark.parametrize("name", ["egl", "osmesa"])
-def test_render_then_exit_prints_nothing_on_stderr(name):
-    proc = _run(RENDER_AND_EXIT, MUJOCO_GL=name)
+def test_render_then_exit_prints_nothing_on_stderr(name, code):
+    proc = _run(code, MUJOCO_GL=name)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip() == name
     assert proc.stderr == ""
