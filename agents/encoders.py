@@ -4,7 +4,7 @@
   224×224 RGB input: feature map ``(N, 32, 10, 10)`` → 3200-d per frame. Named layers
   ``conv1``..``conv4`` (outputs of each block) for Grad-CAM-style attention.
 * :class:`VGGEncoder` — VGG-style: 5 blocks of two 3×3 convs (+BN, ReLU) and maxpool 2,
-  channels 16-32-64-64-64: ``(N, 64, 7, 7)`` → 3136-d. Named layers ``block1``..``block5``.
+  channels 8-16-32-32-32: ``(N, 32, 7, 7)`` → 1568-d. Named layers ``block1``..``block5``.
 * :class:`MultitaskDecoder` — the EQA pre-training heads: segmentation logits, depth and RGB
   reconstruction at 1/4 input resolution, from the encoder's last feature map.
 * :class:`QuestionEncoder` — word embeddings (64) → 2-layer LSTM (64) → last valid state.
@@ -67,11 +67,11 @@ class EQACNN(_Encoder):
 
 
 class VGGEncoder(_Encoder):
-    """VGG-style encoder: ``(N, 3, 224, 224)`` in [0, 1] → ``(N, 64, 7, 7)``."""
+    """VGG-style encoder: ``(N, 3, 224, 224)`` in [0, 1] → ``(N, 32, 7, 7)``."""
 
     layer_names = ("block1", "block2", "block3", "block4", "block5")
-    channels = (16, 32, 64, 64, 64)
-    out_shape = (64, 7, 7)
+    channels = (8, 16, 32, 32, 32)
+    out_shape = (32, 7, 7)
 
     def __init__(self):
         super().__init__()

@@ -63,12 +63,15 @@ class Navigator(EmbodiedModel):
             return self.react(torch.cat([img, q], 1)), None
         x = torch.cat([img, q, self.act_embed(prev_action)], 1)
         hidden = self.planner(x, hidden)
-        h = hidden[0] if self.memory == "lstm" else hidden
-        return self.planner_head(h), hidden
+        return self.planner_head(self.planner_output(hidden)), hidden
 
-    def controller_logits(self, img, action, hidden) -> torch.Tensor:
-        """``(B, 2)`` logits: index 1 = repeat forward, 0 = hand back to the planner."""
-        h = hidden[0] if self.memory == "lstm" else hidden
+    def planner_output(self, hidden) -> torch.Tensor:
+        """The planner state ``(B, hidden)`` the heads read (the LSTM's h)."""
+        return hidden[0] if self.memory == "lstm" else hidden
+
+    def controller_logits(self, img, action, h) -> torch.Tensor:
+        """``(B, 2)`` logits: index 1 = repeat forward, 0 = hand back to the planner;
+        ``h`` = :meth:`planner_output` of the planner step that chose the action."""
         return self.controller(torch.cat([img, self.act_embed(action), h], 1))
 
     # ---- attack path ----------------------------------------------------------------
@@ -111,7 +114,8 @@ class Navigator(EmbodiedModel):
         img = self.image(self.encode(frame_of(observation)))
         state = dict(state, steps=state["steps"] + 1)
         if self.memory != "none" and 0 < state["repeats"] < MAX_FORWARD:
-            keep = self.controller_logits(img, torch.tensor([FORWARD]), state["hidden"]).argmax(1).item()
+            keep = self.controller_logits(img, torch.tensor([FORWARD]),
+                                          self.planner_output(state["hidden"])).argmax(1).item()
             if keep == 1:
                 state["repeats"] += 1
                 return FORWARD, state

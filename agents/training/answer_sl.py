@@ -1,0 +1,76 @@
+"""Supervised training of the answerers (QA, EVR, question-only) on the last frames of oracle
+episodes, over cached frozen features."""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+
+from ..answerers import NUM_FRAMES
+from .loop import permutation, train_epochs
+
+
+def last_frames(ep: dict, n: int = NUM_FRAMES) -> list[int]:
+    """Feature rows of the episode's last ``n`` frames (the first repeated if shorter)."""
+    rows = list(range(ep["start"], ep["start"] + ep["length"]))[-n:]
+    return [rows[0]] * (n - len(rows)) + rows
+
+
+def label_of(model, ep: dict) -> str:
+    return ep["category"] if model.kind == "evr" else ep["answer"]
+
+
+def _tensors(model, episodes, feats):
+    kind = model.config["encoder"]
+    rows = torch.tensor([last_frames(ep) for ep in episodes])
+    x = feats[kind][rows].float() if model.kind != "qa-question-only" else torch.zeros(len(episodes), 1, 1)
+    y = torch.tensor([model.labels.index.get(label_of(model, ep), -100) for ep in episodes])
+    tokens = model.words.encode_batch([ep["question"] for ep in episodes]) if model.words else None
+    return x, tokens, y
+
+
+def predict(model, episodes, feats, batch: int = 256) -> torch.Tensor:
+    """Predicted label ids ``(E,)`` for oracle episodes."""
+    x, tokens, _ = _tensors(model, episodes, feats)
+    out = []
+    model.eval()
+    with torch.no_grad():
+        for i in range(0, len(x), batch):
+            out.append(model.forward_features(x[i:i + batch], None if tokens is None else tokens[i:i + batch]).argmax(1))
+    return torch.cat(out) if out else torch.zeros(0, dtype=torch.long)
+
+
+def accuracy(model, episodes, feats) -> float:
+    _, _, y = _tensors(model, episodes, feats)
+    return float((predict(model, episodes, feats) == y).float().mean()) if len(y) else float("nan")
+
+
+def train_answerer(model, train, val=None, epochs: int = 40, batch: int = 64, lr: float = 1e-3,
+                   weight_decay: float = 1e-4, seed: int = 0, resume_path=None, log=print):
+    """Train a QA / EVR / question-only model on :class:`EpisodeSet` ``train``."""
+    model.freeze_encoder()
+    x, tokens, y = _tensors(model, train.episodes, train.feats)
+    keep = y != -100
+    x, y = x[keep], y[keep]
+    tokens = tokens[keep] if tokens is not None else None
+    params = [p for p in model.parameters() if p.requires_grad]
+    opt = torch.optim.Adam(params, lr=lr, weight_decay=weight_decay)
+
+    def epoch_fn(epoch):
+        order, tot, correct = permutation(len(y), seed, epoch), 0.0, 0
+        for i in range(0, len(y), batch):
+            idx = order[i:i + batch]
+            logits = model.forward_features(x[idx], None if tokens is None else tokens[idx])
+            loss = F.cross_entropy(logits, y[idx])
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            tot += float(loss.detach()) * len(idx)
+            correct += int((logits.argmax(1) == y[idx]).sum())
+        return {"loss": tot / len(y), "train_acc": correct / len(y)}
+
+    def eval_fn():
+        return {"val_acc": accuracy(model, val.episodes, val.feats)}
+
+    return train_epochs(model, opt, epoch_fn, epochs, seed, resume_path, desc=f"train {model.config['name']}",
+                        eval_fn=eval_fn if val is not None and len(val) else None, log=log)

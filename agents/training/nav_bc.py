@@ -1,0 +1,135 @@
+"""Behaviour cloning of the navigators from oracle episodes (cached frozen features).
+
+The oracle's per-frame actions are cut into planner steps and controller decisions exactly
+as the hierarchical model executes them (:func:`planner_targets`): a planner step at every
+turn / stop and at the start of each run of ≤ 5 forwards; a controller decision after every
+forward of a run but the 5th (repeat = 1, hand back = 0).
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+
+from ..navigators import FORWARD, MAX_FORWARD, START, STOP
+from .loop import permutation, train_epochs
+
+
+def planner_targets(actions: list[int]):
+    """→ (planner steps ``[(frame, prev_action, action)]``, controller decisions
+    ``[(frame, planner_step_index, repeat)]``) for one episode's per-frame oracle actions."""
+    steps, ctrl, t, prev = [], [], 0, START
+    while t < len(actions):
+        a = actions[t]
+        steps.append((t, prev, a))
+        if a == FORWARD:
+            run = 1
+            while t + run < len(actions) and actions[t + run] == FORWARD and run < MAX_FORWARD:
+                run += 1
+            for j in range(1, run):
+                ctrl.append((t + j, len(steps) - 1, 1))
+            if run < MAX_FORWARD and t + run < len(actions):
+                ctrl.append((t + run, len(steps) - 1, 0))
+            t += run
+        else:
+            t += 1
+        prev = a
+        if a == STOP:
+            break
+    return steps, ctrl
+
+
+def _reactive_targets(actions):
+    return [(t, START, a) for t, a in enumerate(actions)], []
+
+
+class _Batcher:
+    def __init__(self, model, episodes, feats):
+        self.model, self.eps, self.feats = model, episodes, feats
+        targets = _reactive_targets if model.memory == "none" else planner_targets
+        self.targets = [targets(ep["actions"]) for ep in episodes]
+
+    def loss(self, idx, weights):
+        m = self.model
+        plans = [self.targets[i] for i in idx]
+        eps = [self.eps[i] for i in idx]
+        B, P = len(idx), max(len(p[0]) for p in plans)
+        frame = torch.zeros(B, P, dtype=torch.long)
+        prev = torch.full((B, P), START, dtype=torch.long)
+        target = torch.full((B, P), -100, dtype=torch.long)
+        for b, ((steps, _), ep) in enumerate(zip(plans, eps)):
+            for p, (t, pa, a) in enumerate(steps):
+                frame[b, p], prev[b, p], target[b, p] = ep["start"] + t, pa, a
+        img = m.image(self.feats[frame].float())
+        q = m.question(m.words.encode_batch([ep["question"] for ep in eps]))
+        logits, hs, hidden = [], [], None
+        for p in range(P):
+            lg, hidden = m.planner_step(img[:, p], q, prev[:, p], hidden)
+            logits.append(lg)
+            if m.memory != "none":
+                hs.append(m.planner_output(hidden))
+        logits = torch.stack(logits, 1)
+        l_plan = F.cross_entropy(logits.reshape(-1, 4), target.reshape(-1), weight=weights, ignore_index=-100)
+        valid = target != -100
+        stats = {"plan_correct": int(((logits.argmax(-1) == target) & valid).sum()), "plan_n": int(valid.sum())}
+        rows = [(b, ep["start"] + t, p, y) for b, ((_, ctrl), ep) in enumerate(zip(plans, eps)) for t, p, y in ctrl]
+        if not rows:
+            return l_plan, stats
+        rb, rf, rp, ry = (torch.tensor(c) for c in zip(*rows))
+        h = torch.stack(hs, 1)[rb, rp]
+        c_logits = m.controller_logits(m.image(self.feats[rf].float()), torch.full_like(rb, FORWARD), h)
+        l_ctrl = F.cross_entropy(c_logits, ry)
+        stats.update(ctrl_correct=int((c_logits.argmax(1) == ry).sum()), ctrl_n=len(rows))
+        return l_plan + l_ctrl, stats
+
+
+def action_weights(batcher) -> torch.Tensor:
+    counts = torch.ones(4)
+    for steps, _ in batcher.targets:
+        for _, _, a in steps:
+            counts[a] += 1
+    w = (counts.sum() / counts).sqrt()
+    return w / w.mean()
+
+
+def train_navigator(model, train, val=None, epochs: int = 30, batch: int = 16, lr: float = 1e-3,
+                    seed: int = 0, resume_path=None, log=print):
+    """Behaviour-clone ``model`` (a :class:`~mjembodied.agents.Navigator` with a pre-trained,
+    frozen encoder) on the :class:`EpisodeSet` ``train``; returns the history."""
+    kind = model.config["encoder"]
+    model.freeze_encoder()
+    tr = _Batcher(model, train.episodes, train.feats[kind])
+    weights = action_weights(tr)
+    params = [p for p in model.parameters() if p.requires_grad]
+    opt = torch.optim.Adam(params, lr=lr)
+
+    def epoch_fn(epoch):
+        order, tot, agg = permutation(len(tr.eps), seed, epoch).tolist(), 0.0, {}
+        for i in range(0, len(order), batch):
+            loss, stats = tr.loss(order[i:i + batch], weights)
+            opt.zero_grad()
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(params, 5.0)
+            opt.step()
+            tot += float(loss.detach()) * len(order[i:i + batch])
+            for k, v in stats.items():
+                agg[k] = agg.get(k, 0) + v
+        return {"loss": tot / len(order), **_accuracies(agg, "train")}
+
+    def eval_fn():
+        va, agg = _Batcher(model, val.episodes, val.feats[kind]), {}
+        for i in range(0, len(va.eps), 64):
+            _, stats = va.loss(list(range(i, min(i + 64, len(va.eps)))), weights)
+            for k, v in stats.items():
+                agg[k] = agg.get(k, 0) + v
+        return _accuracies(agg, "val")
+
+    return train_epochs(model, opt, epoch_fn, epochs, seed, resume_path, desc=f"bc {model.config['name']}",
+                        eval_fn=eval_fn if val is not None and len(val) else None, log=log)
+
+
+def _accuracies(agg, prefix):
+    out = {f"{prefix}_plan_acc": agg.get("plan_correct", 0) / max(agg.get("plan_n", 0), 1)}
+    if agg.get("ctrl_n"):
+        out[f"{prefix}_ctrl_acc"] = agg["ctrl_correct"] / agg["ctrl_n"]
+    return out

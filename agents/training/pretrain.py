@@ -1,0 +1,83 @@
+"""Pre-train a visual encoder once on simulator supervision (as the EQA code does):
+semantic segmentation (object category / structure class per pixel), depth, and RGB
+reconstruction, all predicted at 56×56 from the encoder's last feature map.
+
+Data: ``rgb`` uint8 ``(N, 224, 224, 3)``, ``seg`` int64 ``(N, 56, 56)`` class ids (−1 =
+ignore), ``depth`` float32 ``(N, 56, 56)`` metres.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+
+from ..encoders import MultitaskDecoder, build_encoder
+from ..frames import as_frames
+from .loop import permutation, train_epochs
+
+MAX_DEPTH = 10.0
+
+
+class _Pretrainer(torch.nn.Module):
+    def __init__(self, kind: str, num_classes: int):
+        super().__init__()
+        self.encoder = build_encoder(kind)
+        self.decoder = MultitaskDecoder(self.encoder.out_shape[0], num_classes)
+
+    def forward(self, frames):
+        return self.decoder(self.encoder(frames))
+
+
+def _losses(out, rgb, seg, depth):
+    small = F.interpolate(rgb, size=out["rgb"].shape[-2:], mode="area")
+    l_seg = F.cross_entropy(out["seg"], seg, ignore_index=-1)
+    l_depth = F.l1_loss(out["depth"][:, 0], (depth / MAX_DEPTH).clamp(0, 1))
+    l_rgb = F.l1_loss(out["rgb"], small)
+    return l_seg, l_depth, l_rgb
+
+
+def pretrain_encoder(kind: str, data: dict, num_classes: int, epochs: int = 4, batch: int = 32,
+                     lr: float = 1e-3, seed: int = 0, resume_path=None, val: dict | None = None,
+                     log=print):
+    """Train ``kind`` encoder + decoder on ``data``; returns (encoder state dict, history).
+    ``val``: held-out data in the same layout, for segmentation pixel accuracy per epoch."""
+    torch.manual_seed(seed)  # initial weights: fixed by the seed
+    net = _Pretrainer(kind, num_classes)
+    opt = torch.optim.Adam(net.parameters(), lr=lr)
+    n = len(data["rgb"])
+
+    def epoch_fn(epoch):
+        order, tot = permutation(n, seed, epoch), [0.0, 0.0, 0.0]
+        for i in range(0, n, batch):
+            idx = order[i:i + batch]
+            rgb = as_frames(torch.as_tensor(data["rgb"][idx.numpy()]))
+            l_seg, l_depth, l_rgb = _losses(net(rgb), rgb, torch.as_tensor(data["seg"][idx.numpy()]).long(),
+                                            torch.as_tensor(data["depth"][idx.numpy()]).float())
+            opt.zero_grad()
+            (l_seg + l_depth + l_rgb).backward()
+            opt.step()
+            for j, v in enumerate((l_seg, l_depth, l_rgb)):
+                tot[j] += float(v) * len(idx)
+        return {"seg_loss": tot[0] / n, "depth_l1": tot[1] / n * MAX_DEPTH, "rgb_l1": tot[2] / n}
+
+    def eval_fn():
+        return evaluate(net, val) if val is not None else {}
+
+    history = train_epochs(net, opt, epoch_fn, epochs, seed, resume_path, desc=f"pretrain {kind}",
+                           eval_fn=eval_fn if val is not None else None, log=log)
+    return net.encoder.state_dict(), history
+
+
+def evaluate(net, data, batch: int = 64) -> dict:
+    correct = valid = 0
+    depth_err = 0.0
+    for i in range(0, len(data["rgb"]), batch):
+        rgb = as_frames(torch.as_tensor(data["rgb"][i:i + batch]))
+        out = net(rgb)
+        seg = torch.as_tensor(data["seg"][i:i + batch]).long()
+        mask = seg >= 0
+        correct += int(((out["seg"].argmax(1) == seg) & mask).sum())
+        valid += int(mask.sum())
+        depth_err += float((out["depth"][:, 0] * MAX_DEPTH - torch.as_tensor(data["depth"][i:i + batch]).float()
+                            .clamp(0, MAX_DEPTH)).abs().mean()) * len(rgb)
+    return {"val_seg_acc": correct / max(valid, 1), "val_depth_l1": depth_err / len(data["rgb"])}
