@@ -1,0 +1,72 @@
+"""Training mechanics: oracle actions → planner/controller targets, determinism, resuming."""
+
+import torch
+
+from mjembodied import agents
+from mjembodied.agents.training.data import EpisodeSet
+from mjembodied.agents.training.answer_sl import train_answerer
+from mjembodied.agents.training.nav_bc import planner_targets, train_navigator
+
+F_, L_, R_, S_ = 0, 1, 2, 3
+WORDS = ["<pad>", "<unk>", "what", "color", "is", "the", "sofa", "bed"]
+
+
+def test_planner_targets_follow_the_controller_semantics():
+    steps, ctrl = planner_targets([L_] + [F_] * 7 + [R_, F_, S_])
+    assert steps == [(0, 4, L_), (1, L_, F_), (6, F_, F_), (8, F_, R_), (9, R_, F_), (10, F_, S_)]
+    # run of 7 forwards = 5 (controller repeats 4×, then the planner is asked again) + 2
+    assert ctrl == [(2, 1, 1), (3, 1, 1), (4, 1, 1), (5, 1, 1), (7, 2, 1), (8, 2, 0), (10, 4, 0)]
+
+
+def _episodes(n=24, dim=3200):
+    g = torch.Generator().manual_seed(0)
+    feats, eps, start = [], [], 0
+    for i in range(n):
+        length = int(torch.randint(3, 12, (1,), generator=g))
+        acts = torch.randint(0, 3, (length - 1,), generator=g).tolist() + [S_]
+        f = torch.randn(length, dim, generator=g)
+        f[torch.arange(length), torch.tensor(acts)] += 4.0  # the action is visible in the features
+        feats.append(f)
+        eps.append(dict(start=start, length=length, actions=acts, question="what color is the sofa",
+                        answer="red" if i % 2 else "blue", category="sofa"))
+        start += length
+    return EpisodeSet({"eqa_cnn": torch.cat(feats).half()}, eps)
+
+
+def _state(model):
+    return {k: v.clone() for k, v in model.state_dict().items()}
+
+
+def test_bc_is_deterministic_resumable_and_learns(tmp_path):
+    data = _episodes()
+    runs = []
+    for _ in range(2):
+        torch.manual_seed(1)
+        m = agents.build("pacman", words=WORDS)
+        hist = train_navigator(m, data, epochs=4, seed=3, log=lambda *a: None)
+        runs.append(_state(m))
+    assert all(torch.equal(runs[0][k], runs[1][k]) for k in runs[0])
+    assert hist[-1]["train_plan_acc"] > hist[0]["train_plan_acc"]
+
+    torch.manual_seed(1)
+    m = agents.build("pacman", words=WORDS)
+    train_navigator(m, data, epochs=2, seed=3, resume_path=tmp_path / "r.pt", log=lambda *a: None)
+    blob = torch.load(tmp_path / "r.pt", weights_only=True)
+    blob["epochs"] = 4  # pretend the 4-epoch run was killed after epoch 2
+    torch.save(blob, tmp_path / "r.pt")
+    torch.manual_seed(99)  # a fresh process: different initial weights, overwritten on resume
+    m = agents.build("pacman", words=WORDS)
+    train_navigator(m, data, epochs=4, seed=3, resume_path=tmp_path / "r.pt", log=lambda *a: None)
+    resumed = _state(m)
+    assert all(torch.equal(runs[0][k], resumed[k]) for k in resumed)
+
+
+def test_answerer_training_runs_and_is_deterministic():
+    data = _episodes()
+    outs = []
+    for _ in range(2):
+        torch.manual_seed(0)
+        q = agents.build("qa", words=WORDS, labels=["red", "blue"])
+        h = train_answerer(q, data, data, epochs=3, seed=0, log=lambda *a: None)
+        outs.append(h)
+    assert outs[0] == outs[1]
