@@ -1,0 +1,77 @@
+"""Shipped houses (``scenes_mjcf/<name>/``) and the on-demand cache for other seeds."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from .options import HouseOptions
+from .validate import HouseInfo, validate
+
+TRAIN_SEEDS = range(0, 10000)
+EVAL_SEEDS = range(10000, 2 ** 31)
+
+
+def _scenes_root() -> Path:
+    try:
+        from mjembodied import scenes_mjcf
+        return Path(scenes_mjcf.__file__).parent
+    except ImportError:  # running from a source checkout without installation
+        return Path(__file__).resolve().parents[2] / "scenes_mjcf"
+
+
+def shipped() -> list[str]:
+    """Names of the houses shipped in ``scenes_mjcf/`` (sorted)."""
+    root = _scenes_root()
+    return sorted(p.name for p in root.iterdir() if (p / "house.json").is_file())
+
+
+def cache_root() -> Path:
+    """``$MJEMBODIED_CACHE/houses`` or ``~/.cache/mjembodied/houses``."""
+    base = os.environ.get("MJEMBODIED_CACHE")
+    return (Path(base) if base else Path.home() / ".cache" / "mjembodied") / "houses"
+
+
+def cached(seed: int, **options) -> Path:
+    """Folder of the house for ``seed`` and ``options``, generated and saved on first use.
+
+    The folder is ``cache_root()/<seed>-<options digest>``; it is written atomically, so a
+    half-built house is never seen.
+    """
+    from .house import generate
+    opt = HouseOptions.make(**options)
+    folder = cache_root() / f"{int(seed)}-{opt.digest()}"
+    if (folder / "house.json").is_file() and (folder / "house.xml").is_file():
+        return folder
+    house = generate(int(seed), options=opt)
+    try:
+        house.save(folder)
+    except OSError:
+        if not (folder / "house.json").is_file():  # lost a race only if the winner finished
+            raise
+    return folder
+
+
+def path(house, **options) -> Path:
+    """Folder of ``house``: a shipped name, a house folder path, or an int seed (cached)."""
+    if isinstance(house, int) and not isinstance(house, bool):
+        return cached(house, **options)
+    if options:
+        raise ValueError("options apply only when `house` is a seed")
+    s = str(house)
+    names = shipped()
+    if s in names:
+        return _scenes_root() / s
+    p = Path(s).expanduser()
+    if p.is_dir():
+        return p.resolve()
+    import difflib
+    close = difflib.get_close_matches(s, names, n=3)
+    raise ValueError(f"unknown house {s!r}: not a shipped house name "
+                     + (f"(did you mean {close}?) " if close else f"(shipped: {names}) ")
+                     + "nor an existing folder; pass a seed (int) to generate one")
+
+
+def load(house, **options) -> HouseInfo:
+    """Validated :class:`HouseInfo` for a shipped name, a folder, or an int seed."""
+    return validate(path(house, **options))

@@ -1,0 +1,132 @@
+"""Load and check a house folder, reading nothing outside it.
+
+``validate(folder)`` checks that ``house.xml`` and ``house.json`` exist, that every file the
+MJCF references resolves inside the folder and exists, that every ``house.json`` object has
+the contract keys, a known category and a palette colour, and that the geoms and textures it
+names exist in the MJCF (and vice versa: every ``<id>.`` geom/texture belongs to a recorded
+object). Problems raise ``ValueError`` naming the file or object and the fix.
+"""
+
+from __future__ import annotations
+
+import json
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from pathlib import Path
+
+from ..render.scene_io import inside
+from .categories import get as get_category
+from .palette import rgb
+
+OBJECT_KEYS = ("id", "category", "color", "room", "pos", "bbox", "geoms", "textures", "on", "next_to")
+ROOM_KEYS = ("id", "type", "polygon", "doors")
+_DIR_OF = {"mesh": "meshdir", "skin": "meshdir", "texture": "texturedir", "hfield": "texturedir"}
+
+
+@dataclass(frozen=True)
+class HouseInfo:
+    """A validated house folder: ``dir``, ``xml`` (path of house.xml) and ``meta`` (house.json)."""
+
+    dir: Path
+    xml: Path
+    meta: dict
+
+    @property
+    def rooms(self) -> list:
+        return self.meta["rooms"]
+
+    @property
+    def objects(self) -> list:
+        return self.meta["objects"]
+
+    def object(self, object_id: str) -> dict:
+        for o in self.objects:
+            if o["id"] == object_id:
+                return o
+        import difflib
+        close = difflib.get_close_matches(object_id, [o["id"] for o in self.objects], n=3)
+        raise ValueError(f"no object {object_id!r} in {self.dir.name}" + (f"; did you mean {close}?" if close else ""))
+
+    def model(self):
+        """Compile ``house.xml`` with plain MuJoCo."""
+        import mujoco
+        return mujoco.MjModel.from_xml_path(str(self.xml))
+
+
+def validate(folder) -> HouseInfo:
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise ValueError(f"house folder {folder} does not exist (build one with "
+                         "`mjembodied house build --seed S --out DIR`)")
+    root = folder.resolve()
+    xml_path, json_path = root / "house.xml", root / "house.json"
+    for p in (xml_path, json_path):
+        if not p.is_file():
+            raise ValueError(f"{root} is not a house folder: {p.name} is missing")
+    try:
+        meta = json.loads(json_path.read_text())
+    except json.JSONDecodeError as e:
+        raise ValueError(f"{json_path}: invalid JSON ({e})") from None
+    for key in ("rooms", "objects"):
+        if not isinstance(meta.get(key), list):
+            raise ValueError(f"{json_path}: needs a list under {key!r}")
+    try:
+        tree = ET.parse(xml_path)
+    except ET.ParseError as e:
+        raise ValueError(f"{xml_path}: invalid XML ({e})") from None
+    xroot = tree.getroot()
+    if xroot.find(".//include") is not None:
+        raise ValueError(f"{xml_path}: <include> is not allowed in a house folder")
+    comp = xroot.find("compiler")
+    dirs = {k: (comp.get(k) if comp is not None else None) or "" for k in ("assetdir", "meshdir", "texturedir")}
+    names = {"geom": set(), "texture": set()}
+    for el in xroot.iter():
+        if el.tag in names and el.get("name"):
+            names[el.tag].add(el.get("name"))
+        if el.tag in _DIR_OF and el.get("file"):
+            base = dirs[_DIR_OF[el.tag]] or dirs["assetdir"]
+            rel = str(Path(base) / el.get("file")) if base else el.get("file")
+            try:
+                target = inside(root, rel)
+            except ValueError:
+                raise ValueError(f"{xml_path.name}: <{el.tag} name={el.get('name')!r}> file {rel!r} "
+                                 f"points outside the house folder {root}; house files must live "
+                                 "inside their folder") from None
+            if not target.is_file():
+                raise ValueError(f"{xml_path.name}: <{el.tag} name={el.get('name')!r}> refers to "
+                                 f"missing {el.tag} file {rel!r} in {root}; rebuild the house or "
+                                 "restore the file")
+    ids = set()
+    for i, r in enumerate(meta["rooms"]):
+        missing = [k for k in ROOM_KEYS if k not in r]
+        if missing:
+            raise ValueError(f"{json_path.name}: rooms[{i}] lacks keys {missing}")
+    room_ids = {r["id"] for r in meta["rooms"]}
+    for i, o in enumerate(meta["objects"]):
+        missing = [k for k in OBJECT_KEYS if k not in o]
+        if missing:
+            raise ValueError(f"{json_path.name}: objects[{i}] lacks keys {missing}")
+        oid = o["id"]
+        try:
+            get_category(o["category"])
+            rgb(o["color"])
+        except ValueError as e:
+            raise ValueError(f"{json_path.name}: object {oid!r}: {e}") from None
+        if o["room"] not in room_ids:
+            raise ValueError(f"{json_path.name}: object {oid!r} is in unknown room {o['room']!r}")
+        for kind, key in (("geom", "geoms"), ("texture", "textures")):
+            for n in o[key]:
+                if n not in names[kind]:
+                    raise ValueError(f"{json_path.name}: object {oid!r} names {kind} {n!r}, which "
+                                     f"{xml_path.name} does not define")
+                if not n.startswith(oid + "."):
+                    raise ValueError(f"{json_path.name}: object {oid!r}: {kind} {n!r} must be "
+                                     f"prefixed with {oid + '.'!r}")
+        ids.add(oid)
+    for kind in ("geom", "texture"):
+        for n in names[kind]:
+            prefix = n.split(".")[0]
+            if "." in n and prefix not in ids and prefix not in room_ids:
+                raise ValueError(f"{xml_path.name}: {kind} {n!r} belongs to no object or room "
+                                 f"in {json_path.name}")
+    return HouseInfo(root, xml_path, meta)
