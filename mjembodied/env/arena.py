@@ -1,0 +1,33 @@
+"""The house as a composer Arena: ``house.xml`` loaded through dm_control's MJCF parser."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from dm_control import composer, mjcf
+
+
+class HouseArena(composer.Arena):
+    """A house folder as the root entity; physics and visual settings are set here.
+
+    ``timestep`` (s) and the ``implicitfast`` integrator suit the velocity-actuated base;
+    off-screen MSAA is off and the shadow map small (CPU rendering).
+    """
+
+    def _build(self, house_dir, timestep: float = 0.02, name: str | None = None):
+        house_dir = Path(house_dir)
+        try:
+            self._mjcf_root = mjcf.from_path(str(house_dir / "house.xml"))
+        except Exception as e:  # parse errors name the element; say which file
+            raise ValueError(f"cannot load {house_dir / 'house.xml'} as MJCF: {e}") from e
+        if name:
+            self._mjcf_root.model = name
+        opt = self._mjcf_root.option
+        opt.timestep = timestep
+        opt.integrator = "implicitfast"
+        opt.gravity = [0, 0, -9.81]
+        vis = self._mjcf_root.visual
+        vis.quality.offsamples = 0
+        vis.quality.shadowsize = 1024
+        vis.map.znear = 0.01
+        self.house_dir = house_dir

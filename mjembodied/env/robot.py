@@ -1,0 +1,124 @@
+"""The mobile-base robot: MJCF model and its composer Entity.
+
+A LoCoBot-sized base: planar joints ``base_x`` / ``base_y`` (slides, world-aligned) and
+``base_yaw`` (hinge), driven by three velocity actuators acting through the ``base`` site:
+``forward`` (along the robot's heading, m/s), ``lateral`` (held at 0: the wheels' no-slip
+constraint, which also makes a forward into a wall stop where the contact stopped it) and
+``yaw`` (rad/s). Collision: a base cylinder (radius 0.18 m, z 0.04–0.30 m) and a mast
+(radius 0.06 m, up to 1.10 m); the floor is never touched (no vertical joint). Visual
+chassis, two drive wheels, a caster, and an egocentric camera ``ego`` at 1.0 m looking along
+the heading (60° vertical field of view by default).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from dm_control import composer, mjcf
+
+
+@dataclass(frozen=True)
+class RobotConfig:
+    """Robot geometry and actuation (metres, kilograms, seconds)."""
+    base_radius: float = 0.18
+    base_z: tuple[float, float] = (0.04, 0.30)
+    mast_radius: float = 0.06
+    mast_z: tuple[float, float] = (0.30, 1.10)
+    camera_height: float = 1.0
+    camera_fovy: float = 60.0
+    mass: float = 8.0
+    kv_linear: float = 2000.0
+    force_limit: float = 600.0     # N: what the base can push against a wall with
+    kv_yaw: float = 200.0
+    torque_limit: float = 60.0
+    max_forward_speed: float = 1.5
+    max_yaw_rate: float = 4.0
+
+    def collision_parts(self) -> list[tuple[float, float, float]]:
+        """(radius, z_low, z_high) of each collision cylinder — the footprint the maps use."""
+        return [(self.base_radius, *self.base_z), (self.mast_radius, *self.mast_z)]
+
+
+def build_robot_mjcf(config: RobotConfig = RobotConfig()) -> mjcf.RootElement:
+    c = config
+    root = mjcf.RootElement(model="robot")
+    root.default.geom.set_attributes(contype=0, conaffinity=0, group=1)
+    root.asset.add("material", name="chassis", rgba=[0.15, 0.15, 0.18, 1])
+    root.asset.add("material", name="accent", rgba=[0.85, 0.45, 0.1, 1])
+    root.asset.add("material", name="rubber", rgba=[0.05, 0.05, 0.05, 1])
+    base = root.worldbody.add("body", name="base")
+    base.add("joint", name="base_x", type="slide", axis=[1, 0, 0], armature=0.0)
+    base.add("joint", name="base_y", type="slide", axis=[0, 1, 0])
+    base.add("joint", name="base_yaw", type="hinge", axis=[0, 0, 1])
+    base.add("inertial", pos=[0, 0, 0.2], mass=c.mass, diaginertia=[0.2, 0.2, 0.2])
+    zb0, zb1 = c.base_z
+    zm0, zm1 = c.mast_z
+    # Collision (group 3, hidden from the camera's default view groups).
+    base.add("geom", name="collision_base", type="cylinder", size=[c.base_radius, (zb1 - zb0) / 2],
+             pos=[0, 0, (zb0 + zb1) / 2], contype=1, conaffinity=1, condim=1, group=3,
+             rgba=[1, 0, 0, 0.3])
+    base.add("geom", name="collision_mast", type="cylinder", size=[c.mast_radius, (zm1 - zm0) / 2],
+             pos=[0, 0, (zm0 + zm1) / 2], contype=1, conaffinity=1, condim=1, group=3,
+             rgba=[1, 0, 0, 0.3])
+    # Visuals.
+    base.add("geom", name="chassis", type="cylinder", size=[c.base_radius, (zb1 - 0.08) / 2],
+             pos=[0, 0, 0.08 + (zb1 - 0.08) / 2], material="chassis")
+    base.add("geom", name="deck", type="cylinder", size=[c.base_radius * 0.9, 0.01],
+             pos=[0, 0, zb1 + 0.01], material="accent")
+    base.add("geom", name="mast", type="cylinder", size=[c.mast_radius * 0.6, (zm1 - zm0) / 2],
+             pos=[0, 0, (zm0 + zm1) / 2], material="chassis")
+    for side, y in (("left", 0.14), ("right", -0.14)):
+        base.add("geom", name=f"wheel_{side}", type="cylinder", size=[0.08, 0.02],
+                 pos=[0, y, 0.08], euler=[90, 0, 0], material="rubber")
+    base.add("geom", name="caster", type="sphere", size=[0.035], pos=[-0.12, 0, 0.035],
+             material="rubber")
+    base.add("geom", name="camera_head", type="box", size=[0.04, 0.07, 0.03],
+             pos=[0.02, 0, c.camera_height], material="accent")
+    # Camera looks along +x (the heading) with +z up: camera x = -y, camera y = +z.
+    base.add("camera", name="ego", pos=[0.065, 0, c.camera_height], xyaxes=[0, -1, 0, 0, 0, 1],
+             fovy=c.camera_fovy)
+    base.add("site", name="base", pos=[0, 0, 0.2], size=[0.01], group=4)
+    v = c.max_forward_speed
+    root.actuator.add("velocity", name="forward", site="base", gear=[1, 0, 0, 0, 0, 0],
+                      kv=c.kv_linear, ctrllimited=True, ctrlrange=[-v, v],
+                      forcelimited=True, forcerange=[-c.force_limit, c.force_limit])
+    root.actuator.add("velocity", name="lateral", site="base", gear=[0, 1, 0, 0, 0, 0],
+                      kv=c.kv_linear, ctrllimited=True, ctrlrange=[-0.01, 0.01],
+                      forcelimited=True, forcerange=[-c.force_limit, c.force_limit])
+    w = c.max_yaw_rate
+    root.actuator.add("velocity", name="yaw", site="base", gear=[0, 0, 0, 0, 0, 1],
+                      kv=c.kv_yaw, ctrllimited=True, ctrlrange=[-w, w],
+                      forcelimited=True, forcerange=[-c.torque_limit, c.torque_limit])
+    return root
+
+
+class Robot(composer.Entity):
+    """The mobile base as a composer Entity (observables are added by the task)."""
+
+    def _build(self, config: RobotConfig = RobotConfig()):
+        self.config = config
+        self._mjcf_root = build_robot_mjcf(config)
+
+    @property
+    def mjcf_model(self):
+        return self._mjcf_root
+
+    @property
+    def camera(self):
+        return self._mjcf_root.find("camera", "ego")
+
+    @property
+    def joints(self):
+        return [self._mjcf_root.find("joint", n) for n in ("base_x", "base_y", "base_yaw")]
+
+    @property
+    def actuators(self):
+        return [self._mjcf_root.find("actuator", n) for n in ("forward", "lateral", "yaw")]
+
+    @property
+    def base_body(self):
+        return self._mjcf_root.find("body", "base")
+
+    @property
+    def collision_geoms(self):
+        return [self._mjcf_root.find("geom", n) for n in ("collision_base", "collision_mast")]

@@ -1,0 +1,1 @@
+"""The house tasks, registered by name (see :mod:`mjembodied.env.registry`)."""
