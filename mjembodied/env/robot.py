@@ -27,10 +27,9 @@ class RobotConfig:
     camera_height: float = 1.0
     camera_fovy: float = 60.0
     mass: float = 8.0
+    inertia: float = 0.2           # kg m^2 about the vertical axis
     kv_linear: float = 2000.0
-    force_limit: float = 600.0     # N: what the base can push against a wall with
     kv_yaw: float = 200.0
-    torque_limit: float = 60.0
     max_forward_speed: float = 1.5
     max_yaw_rate: float = 4.0
 
@@ -50,7 +49,7 @@ def build_robot_mjcf(config: RobotConfig = RobotConfig()) -> mjcf.RootElement:
     base.add("joint", name="base_x", type="slide", axis=[1, 0, 0], armature=0.0)
     base.add("joint", name="base_y", type="slide", axis=[0, 1, 0])
     base.add("joint", name="base_yaw", type="hinge", axis=[0, 0, 1])
-    base.add("inertial", pos=[0, 0, 0.2], mass=c.mass, diaginertia=[0.2, 0.2, 0.2])
+    base.add("inertial", pos=[0, 0, 0.2], mass=c.mass, diaginertia=[c.inertia] * 3)
     zb0, zb1 = c.base_z
     zm0, zm1 = c.mast_z
     # Collision (group 3, hidden from the camera's default view groups).
@@ -78,17 +77,14 @@ def build_robot_mjcf(config: RobotConfig = RobotConfig()) -> mjcf.RootElement:
     base.add("camera", name="ego", pos=[0.065, 0, c.camera_height], xyaxes=[0, -1, 0, 0, 0, 1],
              fovy=c.camera_fovy)
     base.add("site", name="base", pos=[0, 0, 0.2], size=[0.01], group=4)
-    v = c.max_forward_speed
+    v = 3 * c.max_forward_speed  # headroom for the lag-cancelling command
     root.actuator.add("velocity", name="forward", site="base", gear=[1, 0, 0, 0, 0, 0],
-                      kv=c.kv_linear, ctrllimited=True, ctrlrange=[-v, v],
-                      forcelimited=True, forcerange=[-c.force_limit, c.force_limit])
+                      kv=c.kv_linear, ctrllimited=True, ctrlrange=[-v, v])
     root.actuator.add("velocity", name="lateral", site="base", gear=[0, 1, 0, 0, 0, 0],
-                      kv=c.kv_linear, ctrllimited=True, ctrlrange=[-0.01, 0.01],
-                      forcelimited=True, forcerange=[-c.force_limit, c.force_limit])
-    w = c.max_yaw_rate
+                      kv=c.kv_linear, ctrllimited=True, ctrlrange=[-1, 1])
+    w = 3 * c.max_yaw_rate
     root.actuator.add("velocity", name="yaw", site="base", gear=[0, 0, 0, 0, 0, 1],
-                      kv=c.kv_yaw, ctrllimited=True, ctrlrange=[-w, w],
-                      forcelimited=True, forcerange=[-c.torque_limit, c.torque_limit])
+                      kv=c.kv_yaw, ctrllimited=True, ctrlrange=[-w, w])
     return root
 
 

@@ -36,6 +36,7 @@ class OccupancyMap:
     obstacles: np.ndarray   # (H, W) bool
     geom_masks: dict        # geom id -> (H, W) bool raw footprint
     geom_z: dict            # geom id -> (z_low, z_high) world vertical extent
+    colliding: frozenset = frozenset()  # ids of the geoms the robot can touch
 
     def union(self, geom_ids=None, at_height: float | None = None) -> np.ndarray:
         """Raw footprint of ``geom_ids`` (default: every rasterised geom), optionally only the
@@ -123,13 +124,14 @@ def robot_geom_ids(model, robot_body: str) -> set[int]:
 
 def build_occupancy(model: mujoco.MjModel, data: mujoco.MjData | None,
                     collision_parts, robot_body: str = "robot/base", resolution: float = 0.05,
-                    margin: float = 0.02, robot_contype: int = 1, robot_conaffinity: int = 1
-                    ) -> OccupancyMap:
+                    margin: float = 0.02, robot_contype: int = 1, robot_conaffinity: int = 1,
+                    extra_geoms=()) -> OccupancyMap:
     """Rasterise the collision geometry of ``model`` for a robot of ``collision_parts``.
 
     ``collision_parts``: [(radius, z_low, z_high)] of the robot's collision cylinders (the
     robot body named ``robot_body`` is excluded from the obstacles). ``data`` gives the pose
-    of the (static) house geoms; None runs ``mj_kinematics`` on fresh data.
+    of the (static) house geoms; None runs ``mj_kinematics`` on fresh data. ``extra_geoms``:
+    ids of non-colliding geoms to rasterise too (object visuals, for target footprints).
     """
     if data is None:
         data = mujoco.MjData(model)
@@ -142,6 +144,7 @@ def build_occupancy(model: mujoco.MjModel, data: mujoco.MjData | None,
         cand.append(g)
     colliding = {g for g in cand if (model.geom_contype[g] & robot_conaffinity) or
                  (model.geom_conaffinity[g] & robot_contype)}
+    cand = [g for g in cand if g in colliding or g in set(extra_geoms)]
     if not colliding:
         raise ValueError("the model has no collision geoms the robot can touch; walls and "
                          "furniture need contype/conaffinity 1")
@@ -197,7 +200,8 @@ def build_occupancy(model: mujoco.MjModel, data: mujoco.MjData | None,
             dist = ndimage.distance_transform_edt(~obst) * resolution
             free &= dist > radius + margin
     return OccupancyMap(origin=lo.astype(float), resolution=float(resolution), free=free,
-                        obstacles=base_obstacles, geom_masks=masks, geom_z=zext)
+                        obstacles=base_obstacles, geom_masks=masks, geom_z=zext,
+                        colliding=frozenset(colliding))
 
 
 def _cells_touching(poly, pts, resolution) -> np.ndarray:

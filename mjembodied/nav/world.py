@@ -31,13 +31,16 @@ class NavWorld:
         self.lattice = lattice
         self.view_radius = view_radius
         self.camera_height = camera_height
+        self._geom_ids = {model.geom(g).name: g for g in range(model.ngeom) if model.geom(g).name}
+        obj_geoms = [self._geom_ids[n] for o in house.objects for n in o.geoms if n in self._geom_ids]
         self.occupancy: OccupancyMap = build_occupancy(model, data, collision_parts,
                                                        robot_body=robot_body,
-                                                       resolution=resolution)
+                                                       resolution=resolution,
+                                                       extra_geoms=obj_geoms)
         self.graph = grid_graph(self.occupancy.free)
-        self._geom_ids = {model.geom(g).name: g for g in range(model.ngeom) if model.geom(g).name}
         self._fields: dict[tuple, DistanceField] = {}
-        self._blockers = self.occupancy.union(at_height=camera_height)
+        # Line of sight is blocked by what the robot also bumps into at camera height.
+        self._blockers = self.occupancy.union(self.occupancy.colliding, at_height=camera_height)
 
     def footprint(self, obj) -> np.ndarray:
         """Raw top-down footprint (H, W bool) of a house object (its geoms, else its bbox)."""

@@ -125,11 +125,13 @@ class HouseTask(composer.Task):
         names = ("base_x", "base_y", "base_yaw")
         adr = [int(physics.model.jnt_qposadr[physics.model.name2id(f"robot/{n}", "joint")]) for n in names]
         act = [physics.model.name2id(f"robot/{n}", "actuator") for n in ("forward", "lateral", "yaw")]
-        self.controller = BaseController(act, adr, self.action_config,
-                                         self.robot_config.max_forward_speed,
-                                         self.robot_config.max_yaw_rate, physics.timestep())
-        self._qpos_adr, self._qvel_adr = adr, [int(physics.model.jnt_dofadr[
-            physics.model.name2id(f"robot/{n}", "joint")]) for n in names]
+        dof = [int(physics.model.jnt_dofadr[physics.model.name2id(f"robot/{n}", "joint")])
+               for n in names]
+        c = self.robot_config
+        self.controller = BaseController(act, adr, dof, self.action_config, c.max_forward_speed,
+                                         c.max_yaw_rate, physics.timestep(), c.mass, c.inertia,
+                                         c.kv_linear, c.kv_yaw)
+        self._qpos_adr, self._qvel_adr = adr, dof
         if self.nav is None:
             self.nav = NavWorld(model, physics.data.ptr, self.house,
                                 self.robot_config.collision_parts(), robot_body="robot/base",
