@@ -1,0 +1,257 @@
+"""ProxyRenderer: a differentiable torch re-implementation of MuJoCo's classic renderer."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import mujoco
+import numpy as np
+import torch
+
+from .. import textures as _textures
+from . import interp as _interp
+from . import texture as _tex
+from .gbuffer import GBuffer, RenderOutput
+from .raster import RasterSettings, rasterize
+from .scene import CameraPose, SceneReader, gl_camera, make_mjv_camera, pose_camera
+from .shade import modulate, vertex_lighting
+
+
+@dataclasses.dataclass
+class ProxySettings:
+    """Renderer settings (defaults reproduce MuJoCo with shadows and MSAA off).
+
+    raster: rasterizer settings; lod_norm: "l2" (OpenGL's ρ) or "max" (llvmpipe-style
+    component maximum); scene_option: ``mujoco.MjvOption`` used for ``mjv_updateScene``
+    (None: MuJoCo's defaults, as ``mujoco.Renderer`` uses).
+    """
+
+    raster: RasterSettings = dataclasses.field(default_factory=RasterSettings)
+    lod_norm: str = "l2"
+    scene_option: object = None
+
+
+class ProxyRenderer:
+    """Differentiable proxy for :class:`mjembodied.render.Renderer`.
+
+    ``render(data, camera, textures=None)`` returns a (H, W, 3) float32 tensor in [0, 1]
+    that matches MuJoCo's RGB image; ``textures`` maps texture names to (h, w, c) tensors in
+    [0, 1] (the layout of :func:`mjembodied.render.get_texture`) that replace the model's,
+    and gradients flow from the image to them. ``camera`` is a camera name or id (-1 free
+    camera), a ``mujoco.MjvCamera`` or a :class:`CameraPose`.
+
+    For texture-only optimisation build a :class:`GBuffer` once per view with
+    :meth:`gbuffer` (or :meth:`gbuffers` for several views) and call :meth:`shade`.
+
+    Example::
+
+        proxy = ProxyRenderer(model, 224, 224)
+        tex = torch.tensor(get_texture(model, "wood"), requires_grad=True)
+        img = proxy.render(data, "ego", textures={"wood": tex})   # (224, 224, 3)
+        img.mean().backward()                                     # tex.grad
+    """
+
+    def __init__(self, model: mujoco.MjModel, height: int = 224, width: int = 224,
+                 settings: ProxySettings | None = None, max_geom: int = 10000):
+        if height < 1 or width < 1:
+            raise ValueError(f"image size must be positive, got {height}x{width}")
+        self.model = model
+        self.height, self.width = int(height), int(width)
+        self.settings = settings or ProxySettings()
+        if self.settings.lod_norm not in ("l2", "max"):
+            raise ValueError(f"lod_norm must be 'l2' or 'max', got {self.settings.lod_norm!r}")
+        self._reader = SceneReader(model)
+        self._scene = mujoco.MjvScene(model, maxgeom=max_geom)
+        self._option = self.settings.scene_option or mujoco.MjvOption()
+        self._pyramids: dict[int, _tex.MipPyramid] = {}
+        self._warn_static()
+
+    # -- public API ----------------------------------------------------------------------
+    def render(self, data: mujoco.MjData, camera=-1, textures: dict | None = None,
+               mesh_vertices: dict | None = None) -> torch.Tensor:
+        """RGB image (H, W, 3) float32 in [0, 1] of ``data`` seen from ``camera``."""
+        return self.shade(self.gbuffer(data, camera, mesh_vertices), textures)[0]
+
+    def render_all(self, data: mujoco.MjData, camera=-1, textures: dict | None = None,
+                   mesh_vertices: dict | None = None) -> RenderOutput:
+        """RGB, depth and segmentation of one view (batch dimension 1)."""
+        gb = self.gbuffer(data, camera, mesh_vertices)
+        return RenderOutput(self.shade(gb, textures), gb.depth, gb.segmentation)
+
+    def depth(self, data: mujoco.MjData, camera=-1) -> torch.Tensor:
+        """Eye depth (H, W) float32 in metres, like ``Renderer.render(..., "depth")``."""
+        with torch.no_grad():
+            return self.gbuffer(data, camera).depth[0]
+
+    def segmentation(self, data: mujoco.MjData, camera=-1) -> torch.Tensor:
+        """Geom id per pixel (H, W) int64, -1 background."""
+        with torch.no_grad():
+            return self.gbuffer(data, camera).segmentation[0]
+
+    def gbuffers(self, data, cameras: list) -> GBuffer:
+        """One batched G-buffer for several views; ``data`` is one MjData or a list."""
+        datas = data if isinstance(data, (list, tuple)) else [data] * len(cameras)
+        if len(datas) != len(cameras):
+            raise ValueError(f"got {len(datas)} MjData for {len(cameras)} cameras")
+        return GBuffer.stack([self.gbuffer(d, c) for d, c in zip(datas, cameras)])
+
+    def render_batch(self, data, cameras: list, textures: dict | None = None) -> torch.Tensor:
+        """RGB images (B, H, W, 3) of several views, shaded in one pass."""
+        return self.shade(self.gbuffers(data, cameras), textures)
+
+    def gbuffer(self, data: mujoco.MjData, camera=-1,
+                mesh_vertices: dict | None = None) -> GBuffer:
+        """Rasterize and interpolate one view (stages 1-2) and sample the model textures."""
+        m, h, w = self.model, self.height, self.width
+        mjcam = make_mjv_camera(m, camera)
+        if mjcam is None and not isinstance(camera, CameraPose):
+            raise ValueError(f"unsupported camera {camera!r}")
+        mujoco.mjv_updateScene(m, data, self._option, None,
+                               mjcam if mjcam is not None else _dummy_camera(m),
+                               mujoco.mjtCatBit.mjCAT_ALL, self._scene)
+        if isinstance(camera, CameraPose):
+            cam = pose_camera(m, camera, w, h)
+        else:
+            cam = gl_camera(self._scene, w, h)
+        geo = self._reader.geometry(self._scene, cam.pos,
+                                    self.settings.raster.cull_backfaces, mesh_vertices)
+        lights = self._reader.lights(self._scene)
+        if isinstance(camera, CameraPose):
+            lights = self._pose_headlight(lights, cam)
+        mat = cam.clip_matrix()
+        clip = geo.positions @ mat[:, :3].T + mat[:, 3]
+        frags = rasterize(clip, geo.faces, geo.face_cull, h, w, cam.near, cam.far,
+                          self.settings.raster)
+        pb = _interp.barycentrics(clip, geo.faces, frags)
+        slot_v = geo.vertex_slot
+        lit_v = vertex_lighting(geo.positions, geo.normals,
+                                torch.as_tensor(cam.pos, dtype=torch.float32),
+                                geo.slot_rgba[slot_v, :3], geo.slot_specular[slot_v],
+                                geo.slot_shininess[slot_v], geo.slot_emission[slot_v], lights)
+        lit = _interp.interpolate(lit_v, geo.faces, pb)
+        uv = _interp.interpolate(geo.uvs, geo.faces, pb).detach()
+        face_slot = slot_v[geo.faces[pb.face, 0]]
+        tex_id = geo.slot_texture[face_slot]
+        lam = self._lod(pb, geo, tex_id)
+        base = self._sample_model(tex_id, uv, lam)
+        depth = torch.full((h * w,), float(cam.far))
+        depth[pb.pixel] = pb.depth.detach()
+        seg = torch.full((h * w,), -1, dtype=torch.int64)
+        seg[pb.pixel] = geo.slot_geom[face_slot]
+        return GBuffer(1, h, w, pb.pixel, lit, uv, lam, tex_id, base,
+                       depth.view(1, h, w), seg.view(1, h, w))
+
+    def shade(self, gbuffer: GBuffer, textures: dict | None = None) -> torch.Tensor:
+        """Stages 3-4 on a cached G-buffer -> (B, H, W, 3) float32 in [0, 1].
+
+        Only pixels of the substituted ``textures`` are re-sampled; the rest reuse the
+        G-buffer's model-texture samples.
+        """
+        tex = gbuffer.base
+        for name, value in (textures or {}).items():
+            tid = _textures.texture_id(self.model, name)
+            value = self._check_texture(name, tid, value)
+            idx = torch.nonzero(gbuffer.texture == tid).squeeze(1)
+            if idx.numel() == 0:
+                tex = tex + 0.0 * value.sum()  # keep the graph connected: zero gradient
+                continue
+            pyr = _tex.build_pyramid(value, self._is_srgb(tid))
+            vals = _tex.sample(pyr, gbuffer.uv[idx], gbuffer.lod[idx])[:, :3]
+            tex = tex.index_copy(0, idx, vals.to(tex.dtype))
+        colour = modulate(gbuffer.lit, tex)
+        b, h, w = gbuffer.batch, gbuffer.height, gbuffer.width
+        img = torch.zeros(b * h * w, 3, dtype=colour.dtype).index_copy(0, gbuffer.pixel, colour)
+        return img.view(b, h, w, 3)
+
+    # -- internals -----------------------------------------------------------------------
+    def _check_texture(self, name, tid, value) -> torch.Tensor:
+        m = self.model
+        shape = (int(m.tex_height[tid]), int(m.tex_width[tid]), int(m.tex_nchannel[tid]))
+        if not torch.is_tensor(value):
+            value = torch.as_tensor(np.asarray(value), dtype=torch.float32)
+        if tuple(value.shape) != shape:
+            raise ValueError(f"texture {name!r} has shape {shape} (H, W, C); got "
+                             f"{tuple(value.shape)}")
+        return value.float()
+
+    def _is_srgb(self, tid: int) -> bool:
+        return int(self.model.tex_colorspace[tid]) == int(mujoco.mjtColorSpace.mjCOLORSPACE_SRGB)
+
+    def _pyramid(self, tid: int) -> _tex.MipPyramid:
+        pyr = self._pyramids.get(tid)
+        if pyr is None:
+            m = self.model
+            h, w, c = int(m.tex_height[tid]), int(m.tex_width[tid]), int(m.tex_nchannel[tid])
+            adr = int(m.tex_adr[tid])
+            arr = m.tex_data[adr:adr + h * w * c].reshape(h, w, c).astype(np.float32) / 255.0
+            pyr = _tex.build_pyramid(torch.from_numpy(arr), self._is_srgb(tid))
+            self._pyramids[tid] = pyr
+        return pyr
+
+    def invalidate_textures(self) -> None:
+        """Forget cached model-texture pyramids (call after editing ``model.tex_data``)."""
+        self._pyramids.clear()
+
+    def _lod(self, pb, geo, tex_id) -> torch.Tensor:
+        lam = torch.zeros(tex_id.shape[0])
+        sel = torch.nonzero(tex_id >= 0).squeeze(1)
+        if sel.numel() == 0:
+            return lam
+        faces = geo.faces[pb.face[sel]]
+        sub = _interp.PixelBarycentrics(pb.pixel[sel], pb.face[sel], pb.bary[sel].detach(),
+                                        pb.depth[sel].detach(), pb.adj[sel].detach(),
+                                        pb.det[sel].detach())
+        b00, b10, b01 = _interp.quad_barycentrics(sub, self.height, self.width)
+        uvc = geo.uvs[faces]                                   # (S, 3, 2)
+        at = [(b[..., None] * uvc).sum(1) for b in (b00, b10, b01)]
+        m = self.model
+        tid = tex_id[sel]
+        tw = torch.as_tensor(m.tex_width, dtype=torch.float32)[tid]
+        th = torch.as_tensor(m.tex_height, dtype=torch.float32)[tid]
+        lam[sel] = _tex.lod(*at, tw, th, self.settings.lod_norm)
+        return lam
+
+    def _sample_model(self, tex_id, uv, lam) -> torch.Tensor:
+        base = torch.ones(tex_id.shape[0], 3)
+        with torch.no_grad():
+            for tid in torch.unique(tex_id).tolist():
+                if tid < 0:
+                    continue
+                idx = torch.nonzero(tex_id == tid).squeeze(1)
+                base[idx] = _tex.sample(self._pyramid(tid), uv[idx], lam[idx])[:, :3]
+        return base
+
+    def _pose_headlight(self, lights, cam):
+        """Re-aim the headlight (scene light 0 when active) at an explicit camera pose."""
+        if self._scene.nlight and self._scene.lights[0].headlight and lights.kind.numel():
+            pos = lights.pos.clone()
+            d = lights.dir.clone()
+            pos[0] = torch.as_tensor(cam.pos, dtype=torch.float32)
+            d[0] = torch.as_tensor(cam.forward, dtype=torch.float32)
+            return dataclasses.replace(lights, pos=pos, dir=d)
+        return lights
+
+    def _warn_static(self) -> None:
+        m = self.model
+        if any(m.tex_type[i] == mujoco.mjtTexture.mjTEXTURE_SKYBOX for i in range(m.ntex)):
+            self._reader.warn_once("skybox", "the skybox is not rendered (background stays "
+                                   "black)")
+        if m.nskin:
+            self._reader.warn_once("skin", "skins are not rendered")
+        if m.nflex:
+            self._reader.warn_once("flex", "flexes are not rendered")
+
+    def close(self) -> None:
+        """Nothing to release (no GL context); present for symmetry with Renderer."""
+
+    def __enter__(self) -> "ProxyRenderer":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def _dummy_camera(model) -> mujoco.MjvCamera:
+    cam = mujoco.MjvCamera()
+    mujoco.mjv_defaultFreeCamera(model, cam)
+    return cam

@@ -1,0 +1,121 @@
+"""Stage 3 — texture: OpenGL trilinear mipmapped sampling with GL_REPEAT (differentiable).
+
+Mirrors MuJoCo's upload: ``GL_LINEAR_MIPMAP_LINEAR`` minification, ``GL_LINEAR``
+magnification, ``glGenerateMipmap`` (each level a 2x2 box / bilinear reduction of the one
+above), sRGB-tagged textures decoded to linear before filtering. Gradients flow to texels.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import torch
+import torch.nn.functional as F
+
+
+def srgb_to_linear(x: torch.Tensor) -> torch.Tensor:
+    """The sRGB EOTF OpenGL applies when sampling ``GL_SRGB8`` textures."""
+    return torch.where(x <= 0.04045, x / 12.92, ((x.clamp_min(0.04045) + 0.055) / 1.055) ** 2.4)
+
+
+@dataclasses.dataclass(frozen=True)
+class MipPyramid:
+    """All mip levels of one texture, flattened.
+
+    texels (N, C) float32, level after level, each row-major with row 0 = t 0;
+    widths / heights / offsets (L,) int64 per level.
+    """
+
+    texels: torch.Tensor
+    widths: torch.Tensor
+    heights: torch.Tensor
+    offsets: torch.Tensor
+
+    @property
+    def levels(self) -> int:
+        return int(self.widths.shape[0])
+
+
+def build_pyramid(tex: torch.Tensor, srgb: bool) -> MipPyramid:
+    """Mip pyramid of ``tex`` (H, W, C) float in [0, 1] (the stored, maybe-sRGB values)."""
+    if srgb:
+        tex = srgb_to_linear(tex)
+    img = tex.permute(2, 0, 1)[None].float()
+    levels = [img]
+    while levels[-1].shape[-1] > 1 or levels[-1].shape[-2] > 1:
+        h, w = levels[-1].shape[-2:]
+        nh, nw = max(1, h // 2), max(1, w // 2)
+        if h % 2 == 0 and w % 2 == 0:
+            levels.append(F.avg_pool2d(levels[-1], 2))
+        else:
+            levels.append(F.interpolate(levels[-1], size=(nh, nw), mode="bilinear",
+                                        align_corners=False, antialias=False))
+    flat = [lv[0].permute(1, 2, 0).reshape(-1, lv.shape[1]) for lv in levels]
+    hs = torch.tensor([lv.shape[-2] for lv in levels])
+    ws = torch.tensor([lv.shape[-1] for lv in levels])
+    offsets = torch.cumsum(hs * ws, 0) - hs * ws
+    return MipPyramid(torch.cat(flat), ws, hs, offsets)
+
+
+def lod(d00: torch.Tensor, d10: torch.Tensor, d01: torch.Tensor, tex_w, tex_h,
+        norm: str = "l2") -> torch.Tensor:
+    """Level of detail λ from texture coordinates at a quad's pixels (no grad).
+
+    d00, d10, d01 (P, 2) texture coordinates (s, t) at the quad origin and its +x / +y
+    neighbours; tex_w / tex_h (P,) level-0 size. ``norm`` "l2" is the OpenGL formula
+    (ρ = max of the two derivative lengths), "max" the component-wise approximation.
+    """
+    scale = torch.stack([tex_w, tex_h], 1).float()
+    dx = (d10 - d00) * scale
+    dy = (d01 - d00) * scale
+    if norm == "max":
+        rho = torch.maximum(dx.abs().amax(1), dy.abs().amax(1))
+    else:
+        rho = torch.maximum(dx.norm(dim=1), dy.norm(dim=1))
+    return torch.log2(rho.clamp_min(1e-12))
+
+
+def _bilinear_taps(pyr: MipPyramid, level: torch.Tensor, uv: torch.Tensor):
+    """Indices (P, 4) into ``pyr.texels`` and weights (P, 4) for bilinear GL_REPEAT taps."""
+    w = pyr.widths[level]
+    h = pyr.heights[level]
+    off = pyr.offsets[level]
+    u = uv[:, 0] * w - 0.5
+    v = uv[:, 1] * h - 0.5
+    u0 = torch.floor(u)
+    v0 = torch.floor(v)
+    fu = (u - u0)
+    fv = (v - v0)
+    i0 = torch.remainder(u0.long(), w)
+    j0 = torch.remainder(v0.long(), h)
+    i1 = torch.remainder(i0 + 1, w)
+    j1 = torch.remainder(j0 + 1, h)
+    idx = torch.stack([off + j0 * w + i0, off + j0 * w + i1,
+                       off + j1 * w + i0, off + j1 * w + i1], 1)
+    wts = torch.stack([(1 - fu) * (1 - fv), fu * (1 - fv), (1 - fu) * fv, fu * fv], 1)
+    return idx, wts
+
+
+def sample(pyr: MipPyramid, uv: torch.Tensor, lam: torch.Tensor) -> torch.Tensor:
+    """Trilinear sample of ``pyr`` at ``uv`` (P, 2) with LOD ``lam`` (P,) -> (P, C).
+
+    λ <= 0 magnifies (bilinear on level 0); otherwise levels ⌊λ⌋ and ⌊λ⌋+1 are blended,
+    clamped to the last level. Differentiable w.r.t. ``pyr.texels`` (and ``uv``).
+    """
+    uv = uv.float()
+    top = pyr.levels - 1
+    lam = lam.detach().clamp(0.0, float(top))
+    l0 = torch.floor(lam).long()
+    l1 = torch.clamp(l0 + 1, max=top)
+    frac = (lam - l0.float())
+    idx0, w0 = _bilinear_taps(pyr, l0, uv)
+    idx1, w1 = _bilinear_taps(pyr, l1, uv)
+    idx = torch.cat([idx0, idx1], 1)
+    wts = torch.cat([w0 * (1 - frac)[:, None], w1 * frac[:, None]], 1)
+    taps = pyr.texels[idx]                                   # (P, 8, C)
+    return (taps * wts[..., None]).sum(1)
+
+
+def max_level_for(w: int, h: int) -> int:
+    return int(math.floor(math.log2(max(w, h))))
