@@ -1,0 +1,123 @@
+"""Agents that drive an episode, behind one small interface, and their registry.
+
+An agent has
+
+- ``reset(env) -> state``: called after ``env.reset()``, returns the agent's state;
+- ``act(observation, state) -> (action, state)``: ``action`` is a discrete move index
+  (0 forward, 1 left, 2 right, 3 stop) — or a full action dict for the env;
+- ``answer(observations, state) -> str | None``: the answer label (EQA) or category (EVR)
+  given the observations seen so far (the runner passes the last ones); None when the
+  task asks nothing.
+
+``get(name, **kw)`` builds ``oracle``, ``random`` or any model name that
+``mjembodied.agents.load`` knows (a navigator such as ``pacman``, answering with the
+``qa`` / ``evr`` model).
+"""
+
+from __future__ import annotations
+
+import difflib
+
+import numpy as np
+
+from ..env.controller import ACTIONS
+
+
+class OracleAgent:
+    """Shortest path (replanned from the actual pose every step), then the true answer."""
+
+    name = "oracle"
+
+    def reset(self, env):
+        self._task = env.task
+        return {}
+
+    def act(self, observation, state):
+        task = self._task
+        plan = task.nav.plan(tuple(observation["pose"]), task.episode.targets)
+        return int(plan.actions[0]), state
+
+    def answer(self, observations, state):
+        return self._task.episode.answer
+
+
+class RandomAgent:
+    """Uniformly random moves (stop with probability ``p_stop``), random answer label."""
+
+    name = "random"
+
+    def __init__(self, seed: int = 0, p_stop: float = 0.05):
+        self.rng = np.random.default_rng(seed)
+        self.p_stop = float(p_stop)
+
+    def reset(self, env):
+        self._answers = env.task.answers
+        return {}
+
+    def act(self, observation, state):
+        if self.rng.random() < self.p_stop:
+            return 3, state
+        return int(self.rng.integers(3)), state
+
+    def answer(self, observations, state):
+        if self._answers is None:
+            return None
+        return self._answers[int(self.rng.integers(len(self._answers)))]
+
+
+class ModelAgent:
+    """A trained navigator from ``mjembodied.agents`` plus its QA / EVR answerer."""
+
+    def __init__(self, name: str, answerer: str | None = None, n_frames: int = 5):
+        from .. import agents as agent_models
+        self.name = name
+        self.navigator = agent_models.load(name)
+        self._answerer_name = answerer
+        self._models = agent_models
+        self.n_frames = n_frames
+
+    def reset(self, env):
+        task = env.task
+        self._task = task
+        which = self._answerer_name or {"eqa": "qa", "evr": "evr"}.get(task.name)
+        self.answerer = self._models.load(which) if which else None
+        question = getattr(task.episode, "question", None)
+        return {"nav": self.navigator.initial_state(question)}
+
+    def act(self, observation, state):
+        action, state["nav"] = self.navigator.act(observation, state["nav"])
+        action = ACTIONS.index(action) if isinstance(action, str) else int(action)
+        return action, state
+
+    def answer(self, observations, state):
+        if self.answerer is None:
+            return None
+        frames = np.stack([o["rgb"] for o in observations[-self.n_frames:]])
+        return self.answerer.answer(frames, getattr(self._task.episode, "question", None))
+
+
+BUILTIN = {"oracle": OracleAgent, "random": RandomAgent}
+
+
+def available() -> list[str]:
+    names = list(BUILTIN)
+    try:
+        from .. import agents as agent_models
+        names += [n for n in agent_models.NAVIGATORS if n not in names]
+    except Exception:  # noqa: BLE001 - the trained agents are optional here
+        pass
+    return names
+
+
+def get(name: str, seed: int = 0, **kwargs):
+    """Build the agent ``name`` (``oracle``, ``random``, or a trained navigator)."""
+    if name == "random":
+        return RandomAgent(seed=seed, **kwargs)
+    if name in BUILTIN:
+        return BUILTIN[name](**kwargs)
+    names = available()
+    if name in names:
+        return ModelAgent(name, **kwargs)
+    close = difflib.get_close_matches(str(name), names, n=3, cutoff=0.3)
+    raise ValueError(f"unknown agent {name!r}" + (f"; did you mean {close}?" if close else "")
+                     + f" (agents: {names})")
