@@ -95,6 +95,7 @@ class QuestionOnlyModel(EmbodiedModel):
     """The blind baseline: answers from the question alone (frames are ignored)."""
 
     kind = "qa-question-only"
+    uses_question = True
 
     def __init__(self, config: dict):
         super().__init__(dict(config, encoder=config.get("encoder", "eqa_cnn")))

@@ -15,21 +15,26 @@ from ..navigators import FORWARD, MAX_FORWARD, START, STOP
 from .loop import permutation, train_epochs
 
 
-def planner_targets(actions: list[int]):
-    """→ (planner steps ``[(frame, prev_action, action)]``, controller decisions
-    ``[(frame, planner_step_index, repeat)]``) for one episode's per-frame oracle actions."""
+def planner_targets(actions: list[int], labels: list[int] | None = None):
+    """→ (planner steps ``[(frame, prev_action, target)]``, controller decisions
+    ``[(frame, planner_step_index, repeat)]``) for one episode.
+
+    ``actions``: the executed action at each frame (segmenting the episode as the model
+    executes it); ``labels``: the oracle's action at each frame (default: ``actions``) — the
+    planner targets, and the controller's (repeat iff the oracle says forward)."""
+    labels = actions if labels is None else labels
     steps, ctrl, t, prev = [], [], 0, START
     while t < len(actions):
         a = actions[t]
-        steps.append((t, prev, a))
+        steps.append((t, prev, labels[t]))
         if a == FORWARD:
             run = 1
             while t + run < len(actions) and actions[t + run] == FORWARD and run < MAX_FORWARD:
                 run += 1
             for j in range(1, run):
-                ctrl.append((t + j, len(steps) - 1, 1))
+                ctrl.append((t + j, len(steps) - 1, int(labels[t + j] == FORWARD)))
             if run < MAX_FORWARD and t + run < len(actions):
-                ctrl.append((t + run, len(steps) - 1, 0))
+                ctrl.append((t + run, len(steps) - 1, int(labels[t + run] == FORWARD)))
             t += run
         else:
             t += 1
@@ -39,15 +44,16 @@ def planner_targets(actions: list[int]):
     return steps, ctrl
 
 
-def _reactive_targets(actions):
-    return [(t, START, a) for t, a in enumerate(actions)], []
+def _reactive_targets(actions, labels=None):
+    labels = actions if labels is None else labels
+    return [(t, START, labels[t]) for t in range(len(actions))], []
 
 
 class _Batcher:
     def __init__(self, model, episodes, feats):
         self.model, self.eps, self.feats = model, episodes, feats
         targets = _reactive_targets if model.memory == "none" else planner_targets
-        self.targets = [targets(ep["actions"]) for ep in episodes]
+        self.targets = [targets(ep["actions"], ep.get("labels")) for ep in episodes]
 
     def loss(self, idx, weights):
         m = self.model

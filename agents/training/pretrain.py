@@ -57,7 +57,7 @@ def pretrain_encoder(kind: str, data: dict, num_classes: int, epochs: int = 4, b
             (l_seg + l_depth + l_rgb).backward()
             opt.step()
             for j, v in enumerate((l_seg, l_depth, l_rgb)):
-                tot[j] += float(v) * len(idx)
+                tot[j] += float(v.detach()) * len(idx)
         return {"seg_loss": tot[0] / n, "depth_l1": tot[1] / n * MAX_DEPTH, "rgb_l1": tot[2] / n}
 
     def eval_fn():

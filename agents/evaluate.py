@@ -1,0 +1,58 @@
+"""Closed-loop evaluation of agents in the simulator (what ``benchmarks/agents.py`` runs).
+
+:func:`run_episode` drives one environment episode with a navigator (or the oracle) and lets
+an answerer answer from the last frames; it returns the EQA metrics of the episode:
+``d_0``, ``d_T``, ``d_delta`` (= d_0 − d_T), ``d_min`` (geodesic metres to the target's viewing
+area), ``steps``, ``stopped``, ``prediction``, ``answer``, ``correct``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from .answerers import NUM_FRAMES
+from .frames import as_frames
+from .navigators import STOP
+
+
+def run_episode(env, navigator=None, answerer=None, spawn_steps: int | None = None,
+                max_steps: int = 100) -> dict:
+    """One episode of ``env`` (a ``mjembodied.load`` environment). ``navigator=None`` follows
+    the task's oracle actions (oracle navigation)."""
+    from mjembodied.env.controller import ACTIONS
+
+    task = env.task
+    if spawn_steps is not None:
+        task.spawn_steps = int(spawn_steps)
+    ts = env.reset()
+    ep = task.episode
+    question = ep.question or ""
+    oracle = [ACTIONS.index(a) for a in ep.oracle_actions] if navigator is None else None
+    state = navigator.initial_state(question) if navigator is not None else None
+    pose0 = ts.observation["pose"]
+    dists, frames, steps = [task.distance(pose0)], [], 0
+    while True:
+        frames = (frames + [ts.observation["rgb"]])[-NUM_FRAMES:]
+        if navigator is None:
+            action = oracle[steps] if steps < len(oracle) else STOP
+        else:
+            action, state = navigator.act(ts.observation["rgb"], state)
+        steps += 1
+        last = action == STOP or steps >= max_steps
+        act = {"move": int(action)}
+        prediction = None
+        if last and answerer is not None:
+            prediction = answerer.answer(torch.cat([as_frames(f) for f in frames]),
+                                         question if answerer.uses_question else None)
+            if prediction in task.answers:
+                act["answer"] = task.answers.index(prediction)
+        ts = env.step(act)
+        dists.append(task.distance(ts.observation["pose"]))
+        if last or ts.last():
+            break
+    d0, dT = dists[0], dists[-1]
+    return {"house": task.house.name, "spawn_steps": task.spawn_steps, "question": question,
+            "question_type": ep.question_type, "answer": ep.answer, "prediction": prediction,
+            "correct": prediction == ep.answer, "d_0": d0, "d_T": dT, "d_delta": d0 - dT,
+            "d_min": float(np.min(dists)), "steps": steps, "stopped": action == STOP}

@@ -1,0 +1,239 @@
+"""Training data from the simulator: houses by seed split, pre-training views, oracle episodes.
+
+Seed splits (houses are generated on demand by :func:`mjembodied.houses.generate` and cached):
+``train`` = seeds 1000, 1001, ... and ``val`` (model selection) = 900..999, both inside
+``mjembodied.houses.TRAIN_SEEDS``; ``test`` (the benchmark) = 10000, 10001, ... inside
+``EVAL_SEEDS`` — the range of the shipped ``eval_*`` houses. No test house is ever seen in
+training or validation.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import mujoco
+import numpy as np
+from tqdm import tqdm
+
+# Disjoint seed ranges (first seed, count available).
+SEED_RANGES = {"train": (1000, 9000), "val": (900, 100), "test": (10000, 100000)}
+VIEW_SIZE = 224
+TARGET_SIZE = 56
+STRUCTURE = ("floor", "wall", "ceiling", "other")
+
+
+def split_seeds(split: str, n: int) -> list[int]:
+    if split not in SEED_RANGES:
+        raise ValueError(f"unknown split {split!r}; choose from {sorted(SEED_RANGES)}")
+    first, count = SEED_RANGES[split]
+    if n > count:
+        raise ValueError(f"split {split!r} has only {count} seeds, asked for {n}")
+    return list(range(first, first + n))
+
+
+def house_folders(seeds, cache_dir) -> list[Path]:
+    """Folders of the houses for ``seeds`` under ``cache_dir/<seed>``, generated if missing."""
+    from mjembodied import houses
+
+    generate = getattr(houses, "generate", None)
+    if generate is None:  # the package __init__ not written yet
+        from mjembodied.houses.house import generate
+    cache_dir = Path(cache_dir)
+    out = []
+    for seed in tqdm(list(seeds), desc="houses", unit="house", leave=False):
+        folder = cache_dir / str(seed)
+        if not (folder / "house.json").is_file():
+            generate(seed).save(folder)
+        out.append(folder)
+    return out
+
+
+def seg_classes() -> list[str]:
+    """Pre-training segmentation classes: object categories, then structure classes."""
+    from mjembodied.houses.categories import CATEGORIES
+    return sorted(str(c).replace("_", " ") for c in CATEGORIES) + list(STRUCTURE)
+
+
+def geom_classes(model: mujoco.MjModel, meta: dict, classes: list[str]) -> np.ndarray:
+    """int64 ``(ngeom + 1,)``: class id of each geom (last entry: background → −1)."""
+    index = {c: i for i, c in enumerate(classes)}
+    by_name = {}
+    for obj in meta["objects"]:
+        for g in obj["geoms"]:
+            by_name[g] = index[str(obj["category"]).replace("_", " ")]
+    out = np.full(model.ngeom + 1, -1, dtype=np.int64)
+    for g in range(model.ngeom):
+        name = model.geom(g).name
+        if name in by_name:
+            out[g] = by_name[name]
+        elif name.endswith(".floor") or name == "floor":
+            out[g] = index["floor"]
+        elif ".wall" in name:
+            out[g] = index["wall"]
+        elif name.endswith(".ceiling"):
+            out[g] = index["ceiling"]
+        else:
+            out[g] = index["other"]
+    return out
+
+
+def _free_points(meta: dict, rng: np.random.Generator, n: int, margin: float = 0.35) -> np.ndarray:
+    """``n`` (x, y) points inside rooms, ``margin`` from walls, outside object footprints."""
+    boxes = [np.asarray(o["bbox"], float) for o in meta["objects"] if o["category"] != "rug"]
+    pts, tries = [], 0
+    while len(pts) < n and tries < 200 * n:
+        tries += 1
+        room = meta["rooms"][int(rng.integers(len(meta["rooms"])))]
+        poly = np.asarray(room["polygon"], float)
+        lo, hi = poly.min(0) + margin, poly.max(0) - margin
+        if np.any(hi <= lo):
+            continue
+        p = rng.uniform(lo, hi)
+        if any(b[0][0] - 0.25 < p[0] < b[1][0] + 0.25 and b[0][1] - 0.25 < p[1] < b[1][1] + 0.25 for b in boxes):
+            continue
+        pts.append(p)
+    return np.asarray(pts).reshape(-1, 2)
+
+
+def pretrain_views(folders, per_house: int, rng: np.random.Generator) -> dict:
+    """Egocentric views (camera 1.0 m up, 60° fovy; 70 % facing an object within 4 m, the
+    rest a random heading) at free spots of each
+    house: ``rgb`` uint8 (N, 224, 224, 3), ``seg`` int64 (N, 56, 56), ``depth`` float32
+    (N, 56, 56) metres, and the ``classes`` list."""
+    from mjembodied.render import Renderer
+
+    classes = seg_classes()
+    rgbs, segs, depths = [], [], []
+    for folder in tqdm(list(folders), desc="pre-training views", unit="house", leave=False):
+        meta = json.loads((Path(folder) / "house.json").read_text())
+        model = mujoco.MjModel.from_xml_path(str(Path(folder) / "house.xml"))
+        data = mujoco.MjData(model)
+        mujoco.mj_forward(model, data)
+        lut = geom_classes(model, meta, classes)
+        cam = mujoco.MjvCamera()
+        cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+        with Renderer(model, VIEW_SIZE, VIEW_SIZE) as r:
+            centres = np.array([np.mean(np.asarray(o["bbox"], float), 0)[:2] for o in meta["objects"]]).reshape(-1, 2)
+            for x, y in _free_points(meta, rng, per_house):
+                yaw = rng.uniform(-math.pi, math.pi)
+                near = np.flatnonzero(np.linalg.norm(centres - (x, y), axis=1) < 4.0)
+                if near.size and rng.random() < 0.7:  # most views face an object, as navigation does
+                    cx, cy = centres[near[int(rng.integers(near.size))]]
+                    yaw = math.atan2(cy - y, cx - x) + rng.uniform(-0.5, 0.5)
+                d = 0.05
+                cam.lookat[:] = (x + d * math.cos(yaw), y + d * math.sin(yaw), 1.0 + rng.uniform(-0.05, 0.05))
+                cam.distance, cam.azimuth, cam.elevation = d, math.degrees(yaw), rng.uniform(-10, 5)
+                rgbs.append(r.render(data, cam, mode="rgb"))
+                depth = r.render(data, cam, mode="depth")
+                seg = r.render(data, cam, mode="segmentation")
+                seg = seg[..., 0] if seg.ndim == 3 else seg
+                s = VIEW_SIZE // TARGET_SIZE
+                segs.append(lut[np.where(seg >= 0, seg, model.ngeom)][s // 2::s, s // 2::s])
+                depths.append(depth.reshape(TARGET_SIZE, s, TARGET_SIZE, s).mean((1, 3)).astype(np.float32))
+    return {"rgb": np.stack(rgbs), "seg": np.stack(segs), "depth": np.stack(depths), "classes": classes}
+
+
+def _env(task: str, folder, seed: int, spawn: int):
+    import warnings
+
+    import mjembodied
+    load = getattr(mjembodied, "load", None)
+    if load is None:
+        from mjembodied.env import load
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return load(task, house=str(folder), seed=seed, spawn_steps=spawn)
+
+
+def oracle_episodes(task: str, folders, cache, rng: np.random.Generator, spawns=(10, 30, 50),
+                    per_house: int = 12, noise: float = 0.0, policy=None, max_steps: int = 100,
+                    log=print) -> list[dict]:
+    """Run ``per_house`` episodes of ``task`` (``eqa`` / ``evr``) in each house (spawn
+    distances cycling through ``spawns``) with the closed-loop oracle — the shortest plan is
+    re-computed from the robot's actual pose at every step, so controller drift never
+    misleads it — and encode every frame into ``cache``.
+
+    ``noise``: the probability that an executed action is a random non-stop action instead of
+    the oracle's (recovery data); ``policy``: a navigator whose own actions are executed
+    instead (DAgger); the oracle's action is always recorded as the label.
+
+    Each episode dict: ``start``/``length`` (feature rows of the frame before each action),
+    ``actions`` (executed action ids, last = stop), ``labels`` (oracle action per frame),
+    ``question``, ``answer``, ``question_type``, ``category`` (the target's), ``target``,
+    ``house``, ``spawn_steps``, ``d_0``/``d_T`` (geodesic m)."""
+    episodes, failures = [], 0
+    for folder in tqdm(list(folders), desc=f"{task} episodes", unit="house", leave=False):
+        try:
+            env = _env(task, folder, int(rng.integers(2 ** 31)), spawns[0])
+        except Exception as exc:  # a house the task cannot use (no question, no target)
+            failures += 1
+            log(f"skipping house {folder}: {type(exc).__name__}: {exc}")
+            continue
+        try:
+            for k in range(per_house):
+                spawn = int(spawns[k % len(spawns)])
+                ep = _rollout(env, spawn, rng, noise, policy, max_steps)
+                if ep is None:
+                    failures += 1
+                    continue
+                frames = ep.pop("frames")
+                rows = cache.add(np.stack(frames))
+                ep.update(start=rows.start, length=len(rows), house=Path(folder).name)
+                episodes.append(ep)
+        finally:
+            env.close()
+    if failures:
+        log(f"{task}: {failures} houses/episodes skipped (no usable target)")
+    return episodes
+
+
+def _rollout(env, spawn: int, rng, noise: float, policy, max_steps: int):
+    from mjembodied.nav.planner import PlanningError
+
+    STOP = 3
+    task = env.task
+    task.spawn_steps = spawn
+    try:
+        ts = env.reset()
+    except Exception:  # no target this far away in this house
+        return None
+    ep = task.episode
+    state = policy.initial_state(ep.question or "") if policy is not None else None
+    frames, actions, labels, plan, idx = [], [], [], None, 0
+    d0 = task.distance(ts.observation["pose"])
+    while True:
+        frame, pose = ts.observation["rgb"], np.asarray(ts.observation["pose"], float)
+        if plan is None or idx >= len(plan.actions) or not _close(pose, plan.poses[idx]):
+            try:  # re-plan only when the robot left the current plan's lattice poses
+                plan, idx = task.nav.plan(tuple(pose), ep.targets), 0
+            except PlanningError:
+                return None
+        label = int(plan.actions[idx])
+        idx += 1
+        if policy is not None:
+            act, state = policy.act(frame, state)
+        elif label != STOP and noise > 0 and rng.random() < noise:
+            act = int(rng.choice([a for a in range(3) if a != label]))
+        else:
+            act = label
+        if len(actions) + 1 >= max_steps:
+            act = STOP
+        frames.append(frame)
+        actions.append(int(act))
+        labels.append(label)
+        ts = env.step({"move": int(act)})
+        if act == STOP or ts.last():
+            break
+    actions[-1] = STOP
+    target = ep.targets[0]
+    return {"frames": frames, "actions": actions, "labels": labels, "question": ep.question or "",
+            "answer": ep.answer, "question_type": ep.question_type or task.name,
+            "category": target.category, "target": target.id, "spawn_steps": spawn,
+            "d_0": d0, "d_T": task.distance(ts.observation["pose"])}
+
+
+def _close(pose, planned, tol_xy: float = 0.08, tol_yaw: float = math.radians(8)) -> bool:
+    dyaw = (pose[2] - planned[2] + math.pi) % (2 * math.pi) - math.pi
+    return bool(np.hypot(pose[0] - planned[0], pose[1] - planned[1]) < tol_xy and abs(dyaw) < tol_yaw)

@@ -1,0 +1,59 @@
+"""Train an agent model on simulator data (training-seed houses only).
+
+  mjembodied train nav --model pacman|nav-gru|nav-react|vis-vgg --out DIR
+  mjembodied train qa  --model qa|qa-question-only --out DIR
+  mjembodied train evr --model evr --out DIR
+
+Stages, each cached under --data (default DIR/data) and re-used by later runs:
+houses generated on demand from the training seed range → visual encoder pre-trained once on
+segmentation + depth + reconstruction of egocentric views, then frozen → oracle episodes
+with cached per-frame features (training and validation houses, disjoint seeds) →
+behaviour cloning (navigators) or supervised training (QA / EVR). Writes DIR/<model>.pt
+(a checkpoint `mjembodied.agents.load(name, path=...)` reads), DIR/train.json (arguments,
+per-epoch history, validation figures). A killed run resumes from DIR/<model>.resume.pt.
+Deterministic under --seed.
+"""
+
+from __future__ import annotations
+
+NAME = "train"
+HELP = "train a navigator (PACMAN, NAV-GRU, NAV-React, VIS-VGG), the QA or the EVR model"
+
+TASK_MODELS = {"nav": ("pacman", "nav-gru", "nav-react", "vis-vgg"),
+               "qa": ("qa", "qa-question-only"), "evr": ("evr",)}
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("task", choices=sorted(TASK_MODELS), help="what to train")
+    parser.add_argument("--model", required=True, help="model name (see above)")
+    parser.add_argument("--out", required=True, help="output folder")
+    parser.add_argument("--data", help="data cache folder shared between runs (default OUT/data)")
+    parser.add_argument("--train-houses", type=int, default=40, help="training houses (default 40)")
+    parser.add_argument("--val-houses", type=int, default=6, help="validation houses (default 6)")
+    parser.add_argument("--epochs", type=int, help="training epochs (default: per model)")
+    parser.add_argument("--pretrain-epochs", type=int, default=4, help="encoder pre-training epochs")
+    parser.add_argument("--pretrain-views", type=int, default=60, help="pre-training views per house")
+    parser.add_argument("--seed", type=int, default=0, help="seed for every random choice")
+    parser.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
+
+
+def run(args) -> int:
+    import torch
+
+    from ..agents.registry import check_name
+    from ..agents.training.pipeline import Pipeline
+    from ._util import write_json
+
+    check_name(args.model)
+    if args.model not in TASK_MODELS[args.task]:
+        raise SystemExit(f"error: model {args.model!r} is not trained by `train {args.task}`; "
+                         f"choose from {', '.join(TASK_MODELS[args.task])}")
+    torch.set_num_threads(max(1, args.threads))
+    pipe = Pipeline(args.data or f"{args.out}/data", train_houses=args.train_houses,
+                    val_houses=args.val_houses, seed=args.seed,
+                    pretrain_epochs=args.pretrain_epochs, pretrain_views=args.pretrain_views)
+    result = pipe.train(args.model, args.out, epochs=args.epochs)
+    result["args"] = {k: v for k, v in vars(args).items() if not k.startswith("_")}
+    write_json(f"{args.out}/train.json", result)
+    print(f"wrote {result['checkpoint']}  ({', '.join(f'{k}={v:.3f}' for k, v in result['val'].items())})")
+    return 0
