@@ -11,7 +11,8 @@ Quick use::
     houses.path(12345)                           # any seed: generated once, then cached
 
 Seeds: train on ``TRAIN_SEEDS`` (0..9999), evaluate on ``EVAL_SEEDS`` (10000 and up); the
-shipped houses ``eval_<seed>`` all use evaluation seeds. ``generate(seed, **options)`` takes
+shipped houses ``eval_10000`` .. ``eval_10004`` (3, 4, 5, 6 and 8 rooms; see ``SHIPPED``) use
+evaluation seeds and are rebuilt with ``mjembodied.houses.store.build_shipped()``. ``generate(seed, **options)`` takes
 the options of :class:`HouseOptions` (``n_rooms``, ``ceiling_height``, texture sizes, and the
 visual settings ``shadowsize`` (default 0), ``offsamples`` (default 0), ``cast_shadows``...).
 Equal seed and options give a byte-identical folder. On-demand houses are cached under
@@ -39,7 +40,8 @@ Stable facts for code built on the houses (robot tasks, navigation, proxy render
   texture each via a material (specular = shininess = reflectance = 0), per-face normals
   (hard edges; OBJ files carry per-corner normal and UV indices), UVs that wrap (tiling);
   one spot light per room pointing down (cutoff 75°, exponent 1, attenuation 1 0 0.04, no
-  specular) plus MuJoCo's headlight; a few untextured emissive lamp discs on the ceilings;
+  specular; at most ``max_lights`` = 6 rooms, the largest, because the classic renderer
+  draws only 8 OpenGL lights including the headlight) plus MuJoCo's headlight; a few untextured emissive lamp discs on the ceilings;
   invisible group-3 collision geoms. No skybox, no reflectance, no shadows by default.
 * ``house.json``: ``rooms`` [{id, type, polygon (4 corners of the wall centre-line
   rectangle, CCW), doors [{id, to, center, width, axis}]}]; ``objects`` [{id, category,
@@ -55,9 +57,10 @@ from .floorplan import ROOM_TYPES
 from .house import House, generate
 from .options import HouseOptions
 from .palette import PALETTE
-from .store import EVAL_SEEDS, TRAIN_SEEDS, cache_root, cached, load, path, shipped
+from .show import show
+from .store import EVAL_SEEDS, SHIPPED, TRAIN_SEEDS, cache_root, cached, load, path, shipped
 from .validate import HouseInfo, validate
 
 __all__ = ["generate", "House", "HouseOptions", "HouseInfo", "load", "path", "shipped",
-           "cached", "cache_root", "validate", "CATEGORIES", "ROOM_CONTENTS", "ROOM_TYPES",
-           "PALETTE", "TRAIN_SEEDS", "EVAL_SEEDS"]
+           "cached", "cache_root", "validate", "show", "CATEGORIES", "ROOM_CONTENTS", "ROOM_TYPES",
+           "PALETTE", "TRAIN_SEEDS", "EVAL_SEEDS", "SHIPPED"]

@@ -155,7 +155,7 @@ def _r(x, nd=4):
 
 def _png(img: np.ndarray) -> bytes:
     buf = io.BytesIO()
-    Image.fromarray(img, "RGB").save(buf, format="PNG", compress_level=9)
+    Image.fromarray(img, "RGB").save(buf, format="PNG", compress_level=6)
     return buf.getvalue()
 
 

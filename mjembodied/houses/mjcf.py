@@ -101,6 +101,12 @@ def _camera_xml(name, pos, yaw) -> str:
             f'fovy="{CAMERA_FOVY}"/>\n')
 
 
+def lit_rooms(rooms, max_lights: int) -> set:
+    """Ids of the rooms that get a spot light: the ``max_lights`` largest (hallways last)."""
+    order = sorted(rooms, key=lambda r: (r.type == "hallway", -r.area, r.id))
+    return {r.id for r in order[:max_lights]}
+
+
 def build_xml(house) -> str:
     opt = house.options
     H = opt.ceiling_height
@@ -131,6 +137,7 @@ def build_xml(house) -> str:
                  'group="3" rgba="0.5 0.5 0.5 0"/>\n')
     vis = 'contype="0" conaffinity="0" group="0"'
     col = 'contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"'
+    lit = lit_rooms(house.rooms, opt.max_lights)
     for room in house.rooms:
         x0, y0, x1, y1 = room.rect
         cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
@@ -151,10 +158,11 @@ def build_xml(house) -> str:
             lines.append(f'      <geom name="{room.id}.lamp" type="cylinder" pos="{_f([cx, cy, H - 0.01])}" '
                          f'size="0.18 0.01" material="lamp" {vis}/>\n')
         shadow = "true" if opt.cast_shadows else "false"
-        lines.append(f'      <light name="{room.id}.light" pos="{_f([cx, cy, H - 0.05])}" dir="0 0 -1" '
-                     f'directional="false" castshadow="{shadow}" cutoff="75" exponent="1" '
-                     f'attenuation="1 0 0.04" diffuse="{_f([opt.light_diffuse] * 3)}" '
-                     f'ambient="0.06 0.06 0.06" specular="0 0 0"/>\n')
+        if room.id in lit:
+            lines.append(f'      <light name="{room.id}.light" pos="{_f([cx, cy, H - 0.05])}" dir="0 0 -1" '
+                         f'directional="false" castshadow="{shadow}" cutoff="75" exponent="1" '
+                         f'attenuation="1 0 0.04" diffuse="{_f([opt.light_diffuse] * 3)}" '
+                         f'ambient="0.06 0.06 0.06" specular="0 0 0"/>\n')
         lines.append('    </body>\n')
     for o in house.objects:
         lines.append(f'    <body name="{o.id}" pos="{_f(o.pos)}" quat="{_f(_yaw_quat(o.yaw))}">\n')

@@ -28,6 +28,10 @@ class HouseOptions:
         light_diffuse: diffuse intensity of each room's ceiling spot light.
         headlight_ambient / headlight_diffuse: MuJoCo's camera headlight (grey levels).
         ceiling: build ceilings (visual only; they never block the robot).
+        max_lights: at most this many rooms get a spot light (the largest rooms first).
+            MuJoCo's classic renderer draws only 8 OpenGL lights, the headlight included;
+            the default 6 leaves one for a robot. Without shadows light passes through walls,
+            so an unlit small room is still lit by its neighbours' lights.
     """
 
     n_rooms: int | None = None
@@ -42,6 +46,7 @@ class HouseOptions:
     headlight_ambient: float = 0.3
     headlight_diffuse: float = 0.3
     ceiling: bool = True
+    max_lights: int = 6
 
     def __post_init__(self):
         if self.n_rooms is not None and not (isinstance(self.n_rooms, int) and 3 <= self.n_rooms <= 8):
@@ -54,6 +59,9 @@ class HouseOptions:
             v = getattr(self, name)
             if not (isinstance(v, int) and 8 <= v <= 1024 and v & (v - 1) == 0):
                 raise ValueError(f"{name} must be a power of two in 8..1024, got {v!r}")
+        if not (isinstance(self.max_lights, int) and 0 <= self.max_lights <= 7):
+            raise ValueError(f"max_lights must be an int in 0..7 (OpenGL draws 8 lights, one is "
+                             f"the headlight), got {self.max_lights!r}")
         if self.shadowsize < 0 or self.offsamples < 0:
             raise ValueError("shadowsize and offsamples must be >= 0")
 

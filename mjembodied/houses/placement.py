@@ -13,7 +13,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-import trimesh
 from scipy import ndimage
 
 from .categories import BUILDERS, ROOM_CONTENTS, get
@@ -43,7 +42,10 @@ class Placed:
     @property
     def bbox(self) -> np.ndarray:
         """(2, 3) world AABB [[xmin, ymin, zmin], [xmax, ymax, zmax]]."""
-        return world_box(self.lo, self.hi, self.pos, self.yaw)
+        key = (self.pos, self.yaw)
+        if getattr(self, "_key", None) != key:
+            self._key, self._box = key, world_box(self.lo, self.hi, self.pos, self.yaw)
+        return self._box
 
 
 def world_box(lo, hi, pos, yaw) -> np.ndarray:
@@ -164,8 +166,8 @@ class RoomPlacer:
         cat = get(category)
         size = tuple(round(float(self.rng.uniform(*r)), 3) for r in cat.size)
         parts = BUILDERS[category](*size)
-        mesh = trimesh.util.concatenate(parts["main"] + parts["accent"])
-        lo, hi = mesh.bounds
+        bounds = np.array([p.bounds for p in parts["main"] + parts["accent"]])
+        lo, hi = bounds[:, 0].min(0), bounds[:, 1].max(0)
         color = self.pick(cat.colors)
         return Placed("", category, color, self.room.id, (0.0, 0.0, 0.0), 0, size, parts,
                       np.round(lo, 6), np.round(hi, 6), **kw)

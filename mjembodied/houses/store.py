@@ -10,6 +10,10 @@ from .validate import HouseInfo, validate
 
 TRAIN_SEEDS = range(0, 10000)
 EVAL_SEEDS = range(10000, 2 ** 31)
+# name -> (seed, options) of the houses shipped in scenes_mjcf/ (evaluation seeds only)
+SHIPPED = {"eval_10000": (10000, {"n_rooms": 3}), "eval_10001": (10001, {"n_rooms": 4}),
+           "eval_10002": (10002, {"n_rooms": 5}), "eval_10003": (10003, {"n_rooms": 6}),
+           "eval_10004": (10004, {"n_rooms": 8})}
 
 
 def _scenes_root() -> Path:
@@ -24,6 +28,13 @@ def shipped() -> list[str]:
     """Names of the houses shipped in ``scenes_mjcf/`` (sorted)."""
     root = _scenes_root()
     return sorted(p.name for p in root.iterdir() if (p / "house.json").is_file())
+
+
+def build_shipped(root=None) -> list[Path]:
+    """(Re)generate every house of ``SHIPPED`` into ``root`` (default: ``scenes_mjcf/``)."""
+    from .house import generate
+    root = Path(root) if root is not None else _scenes_root()
+    return [generate(seed, **opts).save(root / name) for name, (seed, opts) in SHIPPED.items()]
 
 
 def cache_root() -> Path:

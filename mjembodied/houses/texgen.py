@@ -36,7 +36,8 @@ def pattern(kind: str, rng: np.random.Generator, size: int) -> np.ndarray:
         k = 2 * np.pi * size / 4
         p = 1 + 0.08 * np.sin(k * x) * np.sin(k * y) + 0.06 * n2 + 0.04 * fine
     elif kind == "wood":
-        p = 1 + 0.12 * np.sin(2 * np.pi * (8 * y + 1.5 * n1)) + 0.05 * n2 + 0.02 * fine
+        grain = np.sin(2 * np.pi * (6 * y + 0.6 * n1 + 0.08 * n2))
+        p = 1 + 0.06 * grain + 0.04 * n2 + 0.02 * fine
     elif kind == "metal":
         streak = np.repeat(rng.uniform(-1, 1, (size, 1)).astype(np.float32), size, 1)
         p = 1 + 0.06 * streak + 0.03 * n1

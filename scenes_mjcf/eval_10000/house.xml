@@ -34,99 +34,6 @@
     <texture name="room_2.ceiling" type="2d" file="textures/room_2.ceiling.png"/>
     <material name="room_2.ceiling" texture="room_2.ceiling" specular="0" shininess="0" reflectance="0"/>
     <mesh name="room_2.ceiling" file="meshes/room_2.ceiling.obj" inertia="shell"/>
-    <texture name="room_3.floor" type="2d" file="textures/room_3.floor.png"/>
-    <material name="room_3.floor" texture="room_3.floor" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="room_3.floor" file="meshes/room_3.floor.obj" inertia="shell"/>
-    <texture name="room_3.walls" type="2d" file="textures/room_3.walls.png"/>
-    <material name="room_3.walls" texture="room_3.walls" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="room_3.walls" file="meshes/room_3.walls.obj" inertia="shell"/>
-    <texture name="room_3.ceiling" type="2d" file="textures/room_3.ceiling.png"/>
-    <material name="room_3.ceiling" texture="room_3.ceiling" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="room_3.ceiling" file="meshes/room_3.ceiling.obj" inertia="shell"/>
-    <texture name="bathtub_0.main" type="2d" file="textures/bathtub_0.main.png"/>
-    <material name="bathtub_0.main" texture="bathtub_0.main" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="bathtub_0.main" file="meshes/bathtub_0.main.obj" inertia="shell"/>
-    <texture name="bathtub_0.accent" type="2d" file="textures/bathtub_0.accent.png"/>
-    <material name="bathtub_0.accent" texture="bathtub_0.accent" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="bathtub_0.accent" file="meshes/bathtub_0.accent.obj" inertia="shell"/>
-    <texture name="toilet_0.main" type="2d" file="textures/toilet_0.main.png"/>
-    <material name="toilet_0.main" texture="toilet_0.main" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="toilet_0.main" file="meshes/toilet_0.main.obj" inertia="shell"/>
-    <texture name="toilet_0.accent" type="2d" file="textures/toilet_0.accent.png"/>
-    <material name="toilet_0.accent" texture="toilet_0.accent" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="toilet_0.accent" file="meshes/toilet_0.accent.obj" inertia="shell"/>
-    <texture name="bathroom_sink_0.main" type="2d" file="textures/bathroom_sink_0.main.png"/>
-    <material name="bathroom_sink_0.main" texture="bathroom_sink_0.main" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="bathroom_sink_0.main" file="meshes/bathroom_sink_0.main.obj" inertia="shell"/>
-    <texture name="bathroom_sink_0.accent" type="2d" file="textures/bathroom_sink_0.accent.png"/>
-    <material name="bathroom_sink_0.accent" texture="bathroom_sink_0.accent" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="bathroom_sink_0.accent" file="meshes/bathroom_sink_0.accent.obj" inertia="shell"/>
-    <texture name="mirror_0.main" type="2d" file="textures/mirror_0.main.png"/>
-    <material name="mirror_0.main" texture="mirror_0.main" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="mirror_0.main" file="meshes/mirror_0.main.obj" inertia="shell"/>
-    <texture name="mirror_0.accent" type="2d" file="textures/mirror_0.accent.png"/>
-    <material name="mirror_0.accent" texture="mirror_0.accent" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="mirror_0.accent" file="meshes/mirror_0.accent.obj" inertia="shell"/>
-    <texture name="plant_0.main" type="2d" file="textures/plant_0.main.png"/>
-    <material name="plant_0.main" texture="plant_0.main" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="plant_0.main" file="meshes/plant_0.main.obj" inertia="shell"/>
-    <texture name="plant_0.accent" type="2d" file="textures/plant_0.accent.png"/>
-    <material name="plant_0.accent" texture="plant_0.accent" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="plant_0.accent" file="meshes/plant_0.accent.obj" inertia="shell"/>
-    <texture name="bed_0.main" type="2d" file="textures/bed_0.main.png"/>
-    <material name="bed_0.main" texture="bed_0.main" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="bed_0.main" file="meshes/bed_0.main.obj" inertia="shell"/>
-    <texture name="bed_0.accent" type="2d" file="textures/bed_0.accent.png"/>
-    <material name="bed_0.accent" texture="bed_0.accent" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="bed_0.accent" file="meshes/bed_0.accent.obj" inertia="shell"/>
-    <texture name="sofa_0.main" type="2d" file="textures/sofa_0.main.png"/>
-    <material name="sofa_0.main" texture="sofa_0.main" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="sofa_0.main" file="meshes/sofa_0.main.obj" inertia="shell"/>
-    <texture name="sofa_0.accent" type="2d" file="textures/sofa_0.accent.png"/>
-    <material name="sofa_0.accent" texture="sofa_0.accent" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="sofa_0.accent" file="meshes/sofa_0.accent.obj" inertia="shell"/>
-    <texture name="tv_stand_0.main" type="2d" file="textures/tv_stand_0.main.png"/>
-    <material name="tv_stand_0.main" texture="tv_stand_0.main" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="tv_stand_0.main" file="meshes/tv_stand_0.main.obj" inertia="shell"/>
-    <texture name="tv_stand_0.accent" type="2d" file="textures/tv_stand_0.accent.png"/>
-    <material name="tv_stand_0.accent" texture="tv_stand_0.accent" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="tv_stand_0.accent" file="meshes/tv_stand_0.accent.obj" inertia="shell"/>
-    <texture name="television_0.main" type="2d" file="textures/television_0.main.png"/>
-    <material name="television_0.main" texture="television_0.main" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="television_0.main" file="meshes/television_0.main.obj" inertia="shell"/>
-    <texture name="television_0.accent" type="2d" file="textures/television_0.accent.png"/>
-    <material name="television_0.accent" texture="television_0.accent" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="television_0.accent" file="meshes/television_0.accent.obj" inertia="shell"/>
-    <texture name="rug_0.main" type="2d" file="textures/rug_0.main.png"/>
-    <material name="rug_0.main" texture="rug_0.main" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="rug_0.main" file="meshes/rug_0.main.obj" inertia="shell"/>
-    <texture name="rug_0.accent" type="2d" file="textures/rug_0.accent.png"/>
-    <material name="rug_0.accent" texture="rug_0.accent" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="rug_0.accent" file="meshes/rug_0.accent.obj" inertia="shell"/>
-    <texture name="coffee_table_0.main" type="2d" file="textures/coffee_table_0.main.png"/>
-    <material name="coffee_table_0.main" texture="coffee_table_0.main" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="coffee_table_0.main" file="meshes/coffee_table_0.main.obj" inertia="shell"/>
-    <texture name="coffee_table_0.accent" type="2d" file="textures/coffee_table_0.accent.png"/>
-    <material name="coffee_table_0.accent" texture="coffee_table_0.accent" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="coffee_table_0.accent" file="meshes/coffee_table_0.accent.obj" inertia="shell"/>
-    <texture name="bookshelf_0.main" type="2d" file="textures/bookshelf_0.main.png"/>
-    <material name="bookshelf_0.main" texture="bookshelf_0.main" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="bookshelf_0.main" file="meshes/bookshelf_0.main.obj" inertia="shell"/>
-    <texture name="bookshelf_0.accent" type="2d" file="textures/bookshelf_0.accent.png"/>
-    <material name="bookshelf_0.accent" texture="bookshelf_0.accent" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="bookshelf_0.accent" file="meshes/bookshelf_0.accent.obj" inertia="shell"/>
-    <texture name="plant_1.main" type="2d" file="textures/plant_1.main.png"/>
-    <material name="plant_1.main" texture="plant_1.main" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="plant_1.main" file="meshes/plant_1.main.obj" inertia="shell"/>
-    <texture name="plant_1.accent" type="2d" file="textures/plant_1.accent.png"/>
-    <material name="plant_1.accent" texture="plant_1.accent" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="plant_1.accent" file="meshes/plant_1.accent.obj" inertia="shell"/>
-    <texture name="fruit_bowl_0.main" type="2d" file="textures/fruit_bowl_0.main.png"/>
-    <material name="fruit_bowl_0.main" texture="fruit_bowl_0.main" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="fruit_bowl_0.main" file="meshes/fruit_bowl_0.main.obj" inertia="shell"/>
-    <texture name="fruit_bowl_0.accent" type="2d" file="textures/fruit_bowl_0.accent.png"/>
-    <material name="fruit_bowl_0.accent" texture="fruit_bowl_0.accent" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="fruit_bowl_0.accent" file="meshes/fruit_bowl_0.accent.obj" inertia="shell"/>
     <texture name="fridge_0.main" type="2d" file="textures/fridge_0.main.png"/>
     <material name="fridge_0.main" texture="fridge_0.main" specular="0" shininess="0" reflectance="0"/>
     <mesh name="fridge_0.main" file="meshes/fridge_0.main.obj" inertia="shell"/>
@@ -151,12 +58,6 @@
     <texture name="kitchen_cabinet_0.accent" type="2d" file="textures/kitchen_cabinet_0.accent.png"/>
     <material name="kitchen_cabinet_0.accent" texture="kitchen_cabinet_0.accent" specular="0" shininess="0" reflectance="0"/>
     <mesh name="kitchen_cabinet_0.accent" file="meshes/kitchen_cabinet_0.accent.obj" inertia="shell"/>
-    <texture name="kitchen_cabinet_1.main" type="2d" file="textures/kitchen_cabinet_1.main.png"/>
-    <material name="kitchen_cabinet_1.main" texture="kitchen_cabinet_1.main" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="kitchen_cabinet_1.main" file="meshes/kitchen_cabinet_1.main.obj" inertia="shell"/>
-    <texture name="kitchen_cabinet_1.accent" type="2d" file="textures/kitchen_cabinet_1.accent.png"/>
-    <material name="kitchen_cabinet_1.accent" texture="kitchen_cabinet_1.accent" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="kitchen_cabinet_1.accent" file="meshes/kitchen_cabinet_1.accent.obj" inertia="shell"/>
     <texture name="microwave_0.main" type="2d" file="textures/microwave_0.main.png"/>
     <material name="microwave_0.main" texture="microwave_0.main" specular="0" shininess="0" reflectance="0"/>
     <mesh name="microwave_0.main" file="meshes/microwave_0.main.obj" inertia="shell"/>
@@ -169,30 +70,114 @@
     <texture name="kettle_0.accent" type="2d" file="textures/kettle_0.accent.png"/>
     <material name="kettle_0.accent" texture="kettle_0.accent" specular="0" shininess="0" reflectance="0"/>
     <mesh name="kettle_0.accent" file="meshes/kettle_0.accent.obj" inertia="shell"/>
-    <texture name="fruit_bowl_1.main" type="2d" file="textures/fruit_bowl_1.main.png"/>
-    <material name="fruit_bowl_1.main" texture="fruit_bowl_1.main" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="fruit_bowl_1.main" file="meshes/fruit_bowl_1.main.obj" inertia="shell"/>
-    <texture name="fruit_bowl_1.accent" type="2d" file="textures/fruit_bowl_1.accent.png"/>
-    <material name="fruit_bowl_1.accent" texture="fruit_bowl_1.accent" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="fruit_bowl_1.accent" file="meshes/fruit_bowl_1.accent.obj" inertia="shell"/>
     <texture name="cup_0.main" type="2d" file="textures/cup_0.main.png"/>
     <material name="cup_0.main" texture="cup_0.main" specular="0" shininess="0" reflectance="0"/>
     <mesh name="cup_0.main" file="meshes/cup_0.main.obj" inertia="shell"/>
     <texture name="cup_0.accent" type="2d" file="textures/cup_0.accent.png"/>
     <material name="cup_0.accent" texture="cup_0.accent" specular="0" shininess="0" reflectance="0"/>
     <mesh name="cup_0.accent" file="meshes/cup_0.accent.obj" inertia="shell"/>
+    <texture name="plant_0.main" type="2d" file="textures/plant_0.main.png"/>
+    <material name="plant_0.main" texture="plant_0.main" specular="0" shininess="0" reflectance="0"/>
+    <mesh name="plant_0.main" file="meshes/plant_0.main.obj" inertia="shell"/>
+    <texture name="plant_0.accent" type="2d" file="textures/plant_0.accent.png"/>
+    <material name="plant_0.accent" texture="plant_0.accent" specular="0" shininess="0" reflectance="0"/>
+    <mesh name="plant_0.accent" file="meshes/plant_0.accent.obj" inertia="shell"/>
+    <texture name="dining_table_0.main" type="2d" file="textures/dining_table_0.main.png"/>
+    <material name="dining_table_0.main" texture="dining_table_0.main" specular="0" shininess="0" reflectance="0"/>
+    <mesh name="dining_table_0.main" file="meshes/dining_table_0.main.obj" inertia="shell"/>
+    <texture name="dining_table_0.accent" type="2d" file="textures/dining_table_0.accent.png"/>
+    <material name="dining_table_0.accent" texture="dining_table_0.accent" specular="0" shininess="0" reflectance="0"/>
+    <mesh name="dining_table_0.accent" file="meshes/dining_table_0.accent.obj" inertia="shell"/>
+    <texture name="chair_0.main" type="2d" file="textures/chair_0.main.png"/>
+    <material name="chair_0.main" texture="chair_0.main" specular="0" shininess="0" reflectance="0"/>
+    <mesh name="chair_0.main" file="meshes/chair_0.main.obj" inertia="shell"/>
+    <texture name="chair_0.accent" type="2d" file="textures/chair_0.accent.png"/>
+    <material name="chair_0.accent" texture="chair_0.accent" specular="0" shininess="0" reflectance="0"/>
+    <mesh name="chair_0.accent" file="meshes/chair_0.accent.obj" inertia="shell"/>
+    <texture name="chair_1.main" type="2d" file="textures/chair_1.main.png"/>
+    <material name="chair_1.main" texture="chair_1.main" specular="0" shininess="0" reflectance="0"/>
+    <mesh name="chair_1.main" file="meshes/chair_1.main.obj" inertia="shell"/>
+    <texture name="chair_1.accent" type="2d" file="textures/chair_1.accent.png"/>
+    <material name="chair_1.accent" texture="chair_1.accent" specular="0" shininess="0" reflectance="0"/>
+    <mesh name="chair_1.accent" file="meshes/chair_1.accent.obj" inertia="shell"/>
+    <texture name="chair_2.main" type="2d" file="textures/chair_2.main.png"/>
+    <material name="chair_2.main" texture="chair_2.main" specular="0" shininess="0" reflectance="0"/>
+    <mesh name="chair_2.main" file="meshes/chair_2.main.obj" inertia="shell"/>
+    <texture name="chair_2.accent" type="2d" file="textures/chair_2.accent.png"/>
+    <material name="chair_2.accent" texture="chair_2.accent" specular="0" shininess="0" reflectance="0"/>
+    <mesh name="chair_2.accent" file="meshes/chair_2.accent.obj" inertia="shell"/>
+    <texture name="vase_0.main" type="2d" file="textures/vase_0.main.png"/>
+    <material name="vase_0.main" texture="vase_0.main" specular="0" shininess="0" reflectance="0"/>
+    <mesh name="vase_0.main" file="meshes/vase_0.main.obj" inertia="shell"/>
+    <texture name="vase_0.accent" type="2d" file="textures/vase_0.accent.png"/>
+    <material name="vase_0.accent" texture="vase_0.accent" specular="0" shininess="0" reflectance="0"/>
+    <mesh name="vase_0.accent" file="meshes/vase_0.accent.obj" inertia="shell"/>
     <texture name="cup_1.main" type="2d" file="textures/cup_1.main.png"/>
     <material name="cup_1.main" texture="cup_1.main" specular="0" shininess="0" reflectance="0"/>
     <mesh name="cup_1.main" file="meshes/cup_1.main.obj" inertia="shell"/>
     <texture name="cup_1.accent" type="2d" file="textures/cup_1.accent.png"/>
     <material name="cup_1.accent" texture="cup_1.accent" specular="0" shininess="0" reflectance="0"/>
     <mesh name="cup_1.accent" file="meshes/cup_1.accent.obj" inertia="shell"/>
+    <texture name="cup_2.main" type="2d" file="textures/cup_2.main.png"/>
+    <material name="cup_2.main" texture="cup_2.main" specular="0" shininess="0" reflectance="0"/>
+    <mesh name="cup_2.main" file="meshes/cup_2.main.obj" inertia="shell"/>
+    <texture name="cup_2.accent" type="2d" file="textures/cup_2.accent.png"/>
+    <material name="cup_2.accent" texture="cup_2.accent" specular="0" shininess="0" reflectance="0"/>
+    <mesh name="cup_2.accent" file="meshes/cup_2.accent.obj" inertia="shell"/>
+    <texture name="plant_1.main" type="2d" file="textures/plant_1.main.png"/>
+    <material name="plant_1.main" texture="plant_1.main" specular="0" shininess="0" reflectance="0"/>
+    <mesh name="plant_1.main" file="meshes/plant_1.main.obj" inertia="shell"/>
+    <texture name="plant_1.accent" type="2d" file="textures/plant_1.accent.png"/>
+    <material name="plant_1.accent" texture="plant_1.accent" specular="0" shininess="0" reflectance="0"/>
+    <mesh name="plant_1.accent" file="meshes/plant_1.accent.obj" inertia="shell"/>
+    <texture name="sofa_0.main" type="2d" file="textures/sofa_0.main.png"/>
+    <material name="sofa_0.main" texture="sofa_0.main" specular="0" shininess="0" reflectance="0"/>
+    <mesh name="sofa_0.main" file="meshes/sofa_0.main.obj" inertia="shell"/>
+    <texture name="sofa_0.accent" type="2d" file="textures/sofa_0.accent.png"/>
+    <material name="sofa_0.accent" texture="sofa_0.accent" specular="0" shininess="0" reflectance="0"/>
+    <mesh name="sofa_0.accent" file="meshes/sofa_0.accent.obj" inertia="shell"/>
+    <texture name="tv_stand_0.main" type="2d" file="textures/tv_stand_0.main.png"/>
+    <material name="tv_stand_0.main" texture="tv_stand_0.main" specular="0" shininess="0" reflectance="0"/>
+    <mesh name="tv_stand_0.main" file="meshes/tv_stand_0.main.obj" inertia="shell"/>
+    <texture name="tv_stand_0.accent" type="2d" file="textures/tv_stand_0.accent.png"/>
+    <material name="tv_stand_0.accent" texture="tv_stand_0.accent" specular="0" shininess="0" reflectance="0"/>
+    <mesh name="tv_stand_0.accent" file="meshes/tv_stand_0.accent.obj" inertia="shell"/>
+    <texture name="television_0.main" type="2d" file="textures/television_0.main.png"/>
+    <material name="television_0.main" texture="television_0.main" specular="0" shininess="0" reflectance="0"/>
+    <mesh name="television_0.main" file="meshes/television_0.main.obj" inertia="shell"/>
+    <texture name="television_0.accent" type="2d" file="textures/television_0.accent.png"/>
+    <material name="television_0.accent" texture="television_0.accent" specular="0" shininess="0" reflectance="0"/>
+    <mesh name="television_0.accent" file="meshes/television_0.accent.obj" inertia="shell"/>
+    <texture name="coffee_table_0.main" type="2d" file="textures/coffee_table_0.main.png"/>
+    <material name="coffee_table_0.main" texture="coffee_table_0.main" specular="0" shininess="0" reflectance="0"/>
+    <mesh name="coffee_table_0.main" file="meshes/coffee_table_0.main.obj" inertia="shell"/>
+    <texture name="coffee_table_0.accent" type="2d" file="textures/coffee_table_0.accent.png"/>
+    <material name="coffee_table_0.accent" texture="coffee_table_0.accent" specular="0" shininess="0" reflectance="0"/>
+    <mesh name="coffee_table_0.accent" file="meshes/coffee_table_0.accent.obj" inertia="shell"/>
+    <texture name="armchair_0.main" type="2d" file="textures/armchair_0.main.png"/>
+    <material name="armchair_0.main" texture="armchair_0.main" specular="0" shininess="0" reflectance="0"/>
+    <mesh name="armchair_0.main" file="meshes/armchair_0.main.obj" inertia="shell"/>
+    <texture name="armchair_0.accent" type="2d" file="textures/armchair_0.accent.png"/>
+    <material name="armchair_0.accent" texture="armchair_0.accent" specular="0" shininess="0" reflectance="0"/>
+    <mesh name="armchair_0.accent" file="meshes/armchair_0.accent.obj" inertia="shell"/>
+    <texture name="armchair_1.main" type="2d" file="textures/armchair_1.main.png"/>
+    <material name="armchair_1.main" texture="armchair_1.main" specular="0" shininess="0" reflectance="0"/>
+    <mesh name="armchair_1.main" file="meshes/armchair_1.main.obj" inertia="shell"/>
+    <texture name="armchair_1.accent" type="2d" file="textures/armchair_1.accent.png"/>
+    <material name="armchair_1.accent" texture="armchair_1.accent" specular="0" shininess="0" reflectance="0"/>
+    <mesh name="armchair_1.accent" file="meshes/armchair_1.accent.obj" inertia="shell"/>
     <texture name="plant_2.main" type="2d" file="textures/plant_2.main.png"/>
     <material name="plant_2.main" texture="plant_2.main" specular="0" shininess="0" reflectance="0"/>
     <mesh name="plant_2.main" file="meshes/plant_2.main.obj" inertia="shell"/>
     <texture name="plant_2.accent" type="2d" file="textures/plant_2.accent.png"/>
     <material name="plant_2.accent" texture="plant_2.accent" specular="0" shininess="0" reflectance="0"/>
     <mesh name="plant_2.accent" file="meshes/plant_2.accent.obj" inertia="shell"/>
+    <texture name="cup_3.main" type="2d" file="textures/cup_3.main.png"/>
+    <material name="cup_3.main" texture="cup_3.main" specular="0" shininess="0" reflectance="0"/>
+    <mesh name="cup_3.main" file="meshes/cup_3.main.obj" inertia="shell"/>
+    <texture name="cup_3.accent" type="2d" file="textures/cup_3.accent.png"/>
+    <material name="cup_3.accent" texture="cup_3.accent" specular="0" shininess="0" reflectance="0"/>
+    <mesh name="cup_3.accent" file="meshes/cup_3.accent.obj" inertia="shell"/>
     <material name="lamp" rgba="1 1 0.92 1" emission="1" specular="0"/>
   </asset>
   <worldbody>
@@ -201,179 +186,161 @@
       <geom name="room_0.floor" type="mesh" mesh="room_0.floor" material="room_0.floor" contype="0" conaffinity="0" group="0"/>
       <geom name="room_0.walls" type="mesh" mesh="room_0.walls" material="room_0.walls" contype="0" conaffinity="0" group="0"/>
       <geom name="room_0.ceiling" type="mesh" mesh="room_0.ceiling" material="room_0.ceiling" contype="0" conaffinity="0" group="0"/>
-      <geom name="room_0.wall0" type="box" pos="1.15 0.03 1.3" size="1.15 0.03 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_0.wall1" type="box" pos="1.15 2.47 1.3" size="1.15 0.03 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_0.wall2" type="box" pos="0.03 1.25 1.3" size="0.03 1.25 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_0.wall3" type="box" pos="2.27 0.375 1.3" size="0.03 0.375 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_0.wall4" type="box" pos="2.27 2.125 1.3" size="0.03 0.375 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_0.lamp" type="cylinder" pos="1.15 1.25 2.59" size="0.18 0.01" material="lamp" contype="0" conaffinity="0" group="0"/>
-      <light name="room_0.light" pos="1.15 1.25 2.55" dir="0 0 -1" directional="false" castshadow="false" cutoff="75" exponent="1" attenuation="1 0 0.04" diffuse="0.55 0.55 0.55" ambient="0.06 0.06 0.06" specular="0 0 0"/>
+      <geom name="room_0.wall0" type="box" pos="1.675 0.03 1.3" size="1.675 0.03 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+      <geom name="room_0.wall1" type="box" pos="1.675 2.82 1.3" size="1.675 0.03 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+      <geom name="room_0.wall2" type="box" pos="0.03 1.425 1.3" size="0.03 1.425 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+      <geom name="room_0.wall3" type="box" pos="3.32 0.3825 1.3" size="0.03 0.3825 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+      <geom name="room_0.wall4" type="box" pos="3.32 2.2825 1.3" size="0.03 0.5675 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+      <geom name="room_0.lamp" type="cylinder" pos="1.675 1.425 2.59" size="0.18 0.01" material="lamp" contype="0" conaffinity="0" group="0"/>
+      <light name="room_0.light" pos="1.675 1.425 2.55" dir="0 0 -1" directional="false" castshadow="false" cutoff="75" exponent="1" attenuation="1 0 0.04" diffuse="0.55 0.55 0.55" ambient="0.06 0.06 0.06" specular="0 0 0"/>
     </body>
     <body name="room_1">
       <geom name="room_1.floor" type="mesh" mesh="room_1.floor" material="room_1.floor" contype="0" conaffinity="0" group="0"/>
       <geom name="room_1.walls" type="mesh" mesh="room_1.walls" material="room_1.walls" contype="0" conaffinity="0" group="0"/>
       <geom name="room_1.ceiling" type="mesh" mesh="room_1.ceiling" material="room_1.ceiling" contype="0" conaffinity="0" group="0"/>
-      <geom name="room_1.wall0" type="box" pos="1.15 2.53 1.3" size="1.15 0.03 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_1.wall1" type="box" pos="1.15 6.92 1.3" size="1.15 0.03 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_1.wall2" type="box" pos="0.03 4.725 1.3" size="0.03 2.225 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_1.wall3" type="box" pos="2.27 3.9525 1.3" size="0.03 1.4525 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_1.wall4" type="box" pos="2.27 6.6525 1.3" size="0.03 0.2975 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_1.lamp" type="cylinder" pos="1.15 4.725 2.59" size="0.18 0.01" material="lamp" contype="0" conaffinity="0" group="0"/>
-      <light name="room_1.light" pos="1.15 4.725 2.55" dir="0 0 -1" directional="false" castshadow="false" cutoff="75" exponent="1" attenuation="1 0 0.04" diffuse="0.55 0.55 0.55" ambient="0.06 0.06 0.06" specular="0 0 0"/>
+      <geom name="room_1.wall0" type="box" pos="1.675 2.88 1.3" size="1.675 0.03 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+      <geom name="room_1.wall1" type="box" pos="1.675 6.07 1.3" size="1.675 0.03 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+      <geom name="room_1.wall2" type="box" pos="0.03 4.475 1.3" size="0.03 1.625 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+      <geom name="room_1.wall3" type="box" pos="3.32 3.1225 1.3" size="0.03 0.2725 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+      <geom name="room_1.wall4" type="box" pos="3.32 5.2225 1.3" size="0.03 0.8775 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+      <geom name="room_1.lamp" type="cylinder" pos="1.675 4.475 2.59" size="0.18 0.01" material="lamp" contype="0" conaffinity="0" group="0"/>
+      <light name="room_1.light" pos="1.675 4.475 2.55" dir="0 0 -1" directional="false" castshadow="false" cutoff="75" exponent="1" attenuation="1 0 0.04" diffuse="0.55 0.55 0.55" ambient="0.06 0.06 0.06" specular="0 0 0"/>
     </body>
     <body name="room_2">
       <geom name="room_2.floor" type="mesh" mesh="room_2.floor" material="room_2.floor" contype="0" conaffinity="0" group="0"/>
       <geom name="room_2.walls" type="mesh" mesh="room_2.walls" material="room_2.walls" contype="0" conaffinity="0" group="0"/>
       <geom name="room_2.ceiling" type="mesh" mesh="room_2.ceiling" material="room_2.ceiling" contype="0" conaffinity="0" group="0"/>
-      <geom name="room_2.wall0" type="box" pos="4.7 0.03 1.3" size="2.4 0.03 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_2.wall1" type="box" pos="3.01 4.47 1.3" size="0.71 0.03 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_2.wall2" type="box" pos="5.86 4.47 1.3" size="1.24 0.03 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_2.wall3" type="box" pos="2.33 0.375 1.3" size="0.03 0.375 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_2.wall4" type="box" pos="2.33 3.125 1.3" size="0.03 1.375 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_2.wall5" type="box" pos="7.07 2.25 1.3" size="0.03 2.25 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_2.lamp" type="cylinder" pos="4.7 2.25 2.59" size="0.18 0.01" material="lamp" contype="0" conaffinity="0" group="0"/>
-      <light name="room_2.light" pos="4.7 2.25 2.55" dir="0 0 -1" directional="false" castshadow="false" cutoff="75" exponent="1" attenuation="1 0 0.04" diffuse="0.55 0.55 0.55" ambient="0.06 0.06 0.06" specular="0 0 0"/>
+      <geom name="room_2.wall0" type="box" pos="4.75 0.03 1.3" size="1.4 0.03 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+      <geom name="room_2.wall1" type="box" pos="4.75 6.07 1.3" size="1.4 0.03 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+      <geom name="room_2.wall2" type="box" pos="3.38 0.3825 1.3" size="0.03 0.3825 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+      <geom name="room_2.wall3" type="box" pos="3.38 2.555 1.3" size="0.03 0.84 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+      <geom name="room_2.wall4" type="box" pos="3.38 5.2225 1.3" size="0.03 0.8775 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+      <geom name="room_2.wall5" type="box" pos="6.12 3.05 1.3" size="0.03 3.05 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+      <geom name="room_2.lamp" type="cylinder" pos="4.75 3.05 2.59" size="0.18 0.01" material="lamp" contype="0" conaffinity="0" group="0"/>
+      <light name="room_2.light" pos="4.75 3.05 2.55" dir="0 0 -1" directional="false" castshadow="false" cutoff="75" exponent="1" attenuation="1 0 0.04" diffuse="0.55 0.55 0.55" ambient="0.06 0.06 0.06" specular="0 0 0"/>
     </body>
-    <body name="room_3">
-      <geom name="room_3.floor" type="mesh" mesh="room_3.floor" material="room_3.floor" contype="0" conaffinity="0" group="0"/>
-      <geom name="room_3.walls" type="mesh" mesh="room_3.walls" material="room_3.walls" contype="0" conaffinity="0" group="0"/>
-      <geom name="room_3.ceiling" type="mesh" mesh="room_3.ceiling" material="room_3.ceiling" contype="0" conaffinity="0" group="0"/>
-      <geom name="room_3.wall0" type="box" pos="3.01 4.53 1.3" size="0.71 0.03 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_3.wall1" type="box" pos="5.86 4.53 1.3" size="1.24 0.03 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_3.wall2" type="box" pos="4.7 6.92 1.3" size="2.4 0.03 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_3.wall3" type="box" pos="2.33 4.9525 1.3" size="0.03 0.4525 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_3.wall4" type="box" pos="2.33 6.6525 1.3" size="0.03 0.2975 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_3.wall5" type="box" pos="7.07 5.725 1.3" size="0.03 1.225 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_3.lamp" type="cylinder" pos="4.7 5.725 2.59" size="0.18 0.01" material="lamp" contype="0" conaffinity="0" group="0"/>
-      <light name="room_3.light" pos="4.7 5.725 2.55" dir="0 0 -1" directional="false" castshadow="false" cutoff="75" exponent="1" attenuation="1 0 0.04" diffuse="0.55 0.55 0.55" ambient="0.06 0.06 0.06" specular="0 0 0"/>
-    </body>
-    <body name="bathtub_0" pos="0.4765 1.4975 0" quat="-0.70711 0 0 0.70711">
-      <geom name="bathtub_0.main" type="mesh" mesh="bathtub_0.main" material="bathtub_0.main" contype="0" conaffinity="0" group="0"/>
-      <geom name="bathtub_0.accent" type="mesh" mesh="bathtub_0.accent" material="bathtub_0.accent" contype="0" conaffinity="0" group="0"/>
-      <geom name="bathtub_0.collision" type="box" pos="0 0 0.3865" size="0.816 0.3965 0.3865" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-    </body>
-    <body name="toilet_0" pos="1.8925 0.3178 0" quat="0.70711 0 0 0.70711">
-      <geom name="toilet_0.main" type="mesh" mesh="toilet_0.main" material="toilet_0.main" contype="0" conaffinity="0" group="0"/>
-      <geom name="toilet_0.accent" type="mesh" mesh="toilet_0.accent" material="toilet_0.accent" contype="0" conaffinity="0" group="0"/>
-      <geom name="toilet_0.collision" type="box" pos="0 -0.01 0.3885" size="0.2095 0.3175 0.3885" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-    </body>
-    <body name="bathroom_sink_0" pos="1.147 0.321 0" quat="1 0 0 0">
-      <geom name="bathroom_sink_0.main" type="mesh" mesh="bathroom_sink_0.main" material="bathroom_sink_0.main" contype="0" conaffinity="0" group="0"/>
-      <geom name="bathroom_sink_0.accent" type="mesh" mesh="bathroom_sink_0.accent" material="bathroom_sink_0.accent" contype="0" conaffinity="0" group="0"/>
-      <geom name="bathroom_sink_0.collision" type="box" pos="0 0.005 0.519" size="0.253 0.246 0.519" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-    </body>
-    <body name="mirror_0" pos="1.147 0.095 1.2" quat="1 0 0 0">
-      <geom name="mirror_0.main" type="mesh" mesh="mirror_0.main" material="mirror_0.main" contype="0" conaffinity="0" group="0"/>
-      <geom name="mirror_0.accent" type="mesh" mesh="mirror_0.accent" material="mirror_0.accent" contype="0" conaffinity="0" group="0"/>
-      <geom name="mirror_0.collision" type="box" pos="0 0 0.3915" size="0.33 0.015 0.3915" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-    </body>
-    <body name="plant_0" pos="0.2823 0.2946 0" quat="1 0 0 0">
-      <geom name="plant_0.main" type="mesh" mesh="plant_0.main" material="plant_0.main" contype="0" conaffinity="0" group="0"/>
-      <geom name="plant_0.accent" type="mesh" mesh="plant_0.accent" material="plant_0.accent" contype="0" conaffinity="0" group="0"/>
-      <geom name="plant_0.collision" type="box" pos="-0.00817 -0.01432 0.37088" size="0.19417 0.20032 0.37088" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-    </body>
-    <body name="bed_0" pos="1.3083 3.6285 0" quat="1 0 0 0">
-      <geom name="bed_0.main" type="mesh" mesh="bed_0.main" material="bed_0.main" contype="0" conaffinity="0" group="0"/>
-      <geom name="bed_0.accent" type="mesh" mesh="bed_0.accent" material="bed_0.accent" contype="0" conaffinity="0" group="0"/>
-      <geom name="bed_0.collision" type="box" pos="0 0 0.5075" size="0.8995 1.0485 0.5075" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-    </body>
-    <body name="sofa_0" pos="4.8982 0.54 0" quat="1 0 0 0">
-      <geom name="sofa_0.main" type="mesh" mesh="sofa_0.main" material="sofa_0.main" contype="0" conaffinity="0" group="0"/>
-      <geom name="sofa_0.accent" type="mesh" mesh="sofa_0.accent" material="sofa_0.accent" contype="0" conaffinity="0" group="0"/>
-      <geom name="sofa_0.collision" type="box" pos="0 0 0.422" size="1.133 0.46 0.422" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-    </body>
-    <body name="tv_stand_0" pos="6.8135 1.4665 0" quat="0.70711 0 0 0.70711">
-      <geom name="tv_stand_0.main" type="mesh" mesh="tv_stand_0.main" material="tv_stand_0.main" contype="0" conaffinity="0" group="0"/>
-      <geom name="tv_stand_0.accent" type="mesh" mesh="tv_stand_0.accent" material="tv_stand_0.accent" contype="0" conaffinity="0" group="0"/>
-      <geom name="tv_stand_0.collision" type="box" pos="0 0.005 0.232" size="0.769 0.2115 0.232" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-    </body>
-    <body name="television_0" pos="6.8085 1.4665 0.464" quat="0.70711 0 0 0.70711">
-      <geom name="television_0.main" type="mesh" mesh="television_0.main" material="television_0.main" contype="0" conaffinity="0" group="0"/>
-      <geom name="television_0.accent" type="mesh" mesh="television_0.accent" material="television_0.accent" contype="0" conaffinity="0" group="0"/>
-      <geom name="television_0.collision" type="box" pos="0 0 0.395" size="0.4715 0.122 0.395" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-    </body>
-    <body name="rug_0" pos="4.9919 2.0527 0" quat="0 0 0 1">
-      <geom name="rug_0.main" type="mesh" mesh="rug_0.main" material="rug_0.main" contype="0" conaffinity="0" group="0"/>
-      <geom name="rug_0.accent" type="mesh" mesh="rug_0.accent" material="rug_0.accent" contype="0" conaffinity="0" group="0"/>
-    </body>
-    <body name="coffee_table_0" pos="5.0109 2.2519 0.008" quat="0 0 0 1">
-      <geom name="coffee_table_0.main" type="mesh" mesh="coffee_table_0.main" material="coffee_table_0.main" contype="0" conaffinity="0" group="0"/>
-      <geom name="coffee_table_0.accent" type="mesh" mesh="coffee_table_0.accent" material="coffee_table_0.accent" contype="0" conaffinity="0" group="0"/>
-      <geom name="coffee_table_0.collision" type="box" pos="0 0 0.204" size="0.513 0.3165 0.204" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-    </body>
-    <body name="bookshelf_0" pos="2.5415 3.2519 0" quat="-0.70711 0 0 0.70711">
-      <geom name="bookshelf_0.main" type="mesh" mesh="bookshelf_0.main" material="bookshelf_0.main" contype="0" conaffinity="0" group="0"/>
-      <geom name="bookshelf_0.accent" type="mesh" mesh="bookshelf_0.accent" material="bookshelf_0.accent" contype="0" conaffinity="0" group="0"/>
-      <geom name="bookshelf_0.collision" type="box" pos="0 0 0.8985" size="0.4455 0.1615 0.8985" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-    </body>
-    <body name="plant_1" pos="2.5629 0.236 0" quat="1 0 0 0">
-      <geom name="plant_1.main" type="mesh" mesh="plant_1.main" material="plant_1.main" contype="0" conaffinity="0" group="0"/>
-      <geom name="plant_1.accent" type="mesh" mesh="plant_1.accent" material="plant_1.accent" contype="0" conaffinity="0" group="0"/>
-      <geom name="plant_1.collision" type="box" pos="-0.01347 0 0.44486" size="0.16947 0.156 0.44486" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-    </body>
-    <body name="fruit_bowl_0" pos="4.8263 2.311 0.416" quat="0.70711 0 0 0.70711">
-      <geom name="fruit_bowl_0.main" type="mesh" mesh="fruit_bowl_0.main" material="fruit_bowl_0.main" contype="0" conaffinity="0" group="0"/>
-      <geom name="fruit_bowl_0.accent" type="mesh" mesh="fruit_bowl_0.accent" material="fruit_bowl_0.accent" contype="0" conaffinity="0" group="0"/>
-      <geom name="fruit_bowl_0.collision" type="box" pos="0 0 0.07315" size="0.131 0.131 0.07315" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-    </body>
-    <body name="fridge_0" pos="6.677 5.0322 0" quat="0.70711 0 0 0.70711">
+    <body name="fridge_0" pos="1.6537 2.4445 0" quat="0 0 0 1">
       <geom name="fridge_0.main" type="mesh" mesh="fridge_0.main" material="fridge_0.main" contype="0" conaffinity="0" group="0"/>
       <geom name="fridge_0.accent" type="mesh" mesh="fridge_0.accent" material="fridge_0.accent" contype="0" conaffinity="0" group="0"/>
-      <geom name="fridge_0.collision" type="box" pos="0 0.02 0.917" size="0.3595 0.363 0.917" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+      <geom name="fridge_0.collision" type="box" pos="0 0.02 0.926" size="0.317 0.3455 0.926" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
     </body>
-    <body name="stove_0" pos="6.7115 6.0548 0" quat="0.70711 0 0 0.70711">
+    <body name="stove_0" pos="0.388 0.3821 0" quat="-0.70711 0 0 0.70711">
       <geom name="stove_0.main" type="mesh" mesh="stove_0.main" material="stove_0.main" contype="0" conaffinity="0" group="0"/>
       <geom name="stove_0.accent" type="mesh" mesh="stove_0.accent" material="stove_0.accent" contype="0" conaffinity="0" group="0"/>
-      <geom name="stove_0.collision" type="box" pos="0 0.015 0.464" size="0.3 0.3235 0.464" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+      <geom name="stove_0.collision" type="box" pos="0 0.015 0.4605" size="0.3 0.323 0.4605" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
     </body>
-    <body name="sink_0" pos="5.657 6.565 0" quat="0 0 0 1">
+    <body name="sink_0" pos="2.5683 2.461 0" quat="0 0 0 1">
       <geom name="sink_0.main" type="mesh" mesh="sink_0.main" material="sink_0.main" contype="0" conaffinity="0" group="0"/>
       <geom name="sink_0.accent" type="mesh" mesh="sink_0.accent" material="sink_0.accent" contype="0" conaffinity="0" group="0"/>
-      <geom name="sink_0.collision" type="box" pos="0 0.01 0.6015" size="0.4905 0.315 0.6015" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+      <geom name="sink_0.collision" type="box" pos="0 0.01 0.6055" size="0.43 0.319 0.6055" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
     </body>
-    <body name="kitchen_cabinet_0" pos="4.0391 6.5615 0" quat="0 0 0 1">
+    <body name="kitchen_cabinet_0" pos="0.3835 2.0408 0" quat="-0.70711 0 0 0.70711">
       <geom name="kitchen_cabinet_0.main" type="mesh" mesh="kitchen_cabinet_0.main" material="kitchen_cabinet_0.main" contype="0" conaffinity="0" group="0"/>
       <geom name="kitchen_cabinet_0.accent" type="mesh" mesh="kitchen_cabinet_0.accent" material="kitchen_cabinet_0.accent" contype="0" conaffinity="0" group="0"/>
-      <geom name="kitchen_cabinet_0.collision" type="box" pos="0 0.01 0.457" size="0.551 0.3185 0.457" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+      <geom name="kitchen_cabinet_0.collision" type="box" pos="0 0.01 0.4505" size="0.4225 0.3135 0.4505" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
     </body>
-    <body name="kitchen_cabinet_1" pos="5.6602 4.886 0" quat="1 0 0 0">
-      <geom name="kitchen_cabinet_1.main" type="mesh" mesh="kitchen_cabinet_1.main" material="kitchen_cabinet_1.main" contype="0" conaffinity="0" group="0"/>
-      <geom name="kitchen_cabinet_1.accent" type="mesh" mesh="kitchen_cabinet_1.accent" material="kitchen_cabinet_1.accent" contype="0" conaffinity="0" group="0"/>
-      <geom name="kitchen_cabinet_1.collision" type="box" pos="0 0.01 0.4585" size="0.465 0.316 0.4585" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-    </body>
-    <body name="microwave_0" pos="5.7875 4.8686 0.917" quat="1 0 0 0">
+    <body name="microwave_0" pos="0.3188 1.9953 0.901" quat="-0.70711 0 0 0.70711">
       <geom name="microwave_0.main" type="mesh" mesh="microwave_0.main" material="microwave_0.main" contype="0" conaffinity="0" group="0"/>
       <geom name="microwave_0.accent" type="mesh" mesh="microwave_0.accent" material="microwave_0.accent" contype="0" conaffinity="0" group="0"/>
-      <geom name="microwave_0.collision" type="box" pos="0 0 0.1475" size="0.2495 0.185 0.1475" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+      <geom name="microwave_0.collision" type="box" pos="0 0 0.1395" size="0.2415 0.1765 0.1395" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
     </body>
-    <body name="kettle_0" pos="6.7327 5.9379 0.9288" quat="0 0 0 1">
+    <body name="kettle_0" pos="0.3167 0.267 0.9217" quat="1 0 0 0">
       <geom name="kettle_0.main" type="mesh" mesh="kettle_0.main" material="kettle_0.main" contype="0" conaffinity="0" group="0"/>
       <geom name="kettle_0.accent" type="mesh" mesh="kettle_0.accent" material="kettle_0.accent" contype="0" conaffinity="0" group="0"/>
-      <geom name="kettle_0.collision" type="box" pos="-0.00784 0 0.1265" size="0.09866 0.08823 0.1265" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+      <geom name="kettle_0.collision" type="box" pos="-0.00798 0 0.125" size="0.09302 0.08262 0.125" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
     </body>
-    <body name="fruit_bowl_1" pos="4.0637 6.4722 0.914" quat="-0.70711 0 0 0.70711">
-      <geom name="fruit_bowl_1.main" type="mesh" mesh="fruit_bowl_1.main" material="fruit_bowl_1.main" contype="0" conaffinity="0" group="0"/>
-      <geom name="fruit_bowl_1.accent" type="mesh" mesh="fruit_bowl_1.accent" material="fruit_bowl_1.accent" contype="0" conaffinity="0" group="0"/>
-      <geom name="fruit_bowl_1.collision" type="box" pos="0 0 0.0693" size="0.1345 0.1345 0.0693" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-    </body>
-    <body name="cup_0" pos="4.2873 6.5662 0.914" quat="-0.70711 0 0 0.70711">
+    <body name="cup_0" pos="0.597 2.2761 0.901" quat="1 0 0 0">
       <geom name="cup_0.main" type="mesh" mesh="cup_0.main" material="cup_0.main" contype="0" conaffinity="0" group="0"/>
       <geom name="cup_0.accent" type="mesh" mesh="cup_0.accent" material="cup_0.accent" contype="0" conaffinity="0" group="0"/>
-      <geom name="cup_0.collision" type="box" pos="0.011 0 0.0485" size="0.047 0.0351 0.0485" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+      <geom name="cup_0.collision" type="box" pos="0.011 0 0.052" size="0.0455 0.03363 0.052" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
     </body>
-    <body name="cup_1" pos="3.6681 6.3896 0.914" quat="0.70711 0 0 0.70711">
+    <body name="plant_0" pos="3.0284 0.275 0" quat="1 0 0 0">
+      <geom name="plant_0.main" type="mesh" mesh="plant_0.main" material="plant_0.main" contype="0" conaffinity="0" group="0"/>
+      <geom name="plant_0.accent" type="mesh" mesh="plant_0.accent" material="plant_0.accent" contype="0" conaffinity="0" group="0"/>
+      <geom name="plant_0.collision" type="box" pos="-0.00473 0.02713 0.49363" size="0.23688 0.22213 0.49363" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+    </body>
+    <body name="dining_table_0" pos="1.2429 4.4088 0" quat="1 0 0 0">
+      <geom name="dining_table_0.main" type="mesh" mesh="dining_table_0.main" material="dining_table_0.main" contype="0" conaffinity="0" group="0"/>
+      <geom name="dining_table_0.accent" type="mesh" mesh="dining_table_0.accent" material="dining_table_0.accent" contype="0" conaffinity="0" group="0"/>
+      <geom name="dining_table_0.collision" type="box" pos="0 0 0.3825" size="0.7885 0.4425 0.3825" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+    </body>
+    <body name="chair_0" pos="1.7708 5.1273 0" quat="0 0 0 1">
+      <geom name="chair_0.main" type="mesh" mesh="chair_0.main" material="chair_0.main" contype="0" conaffinity="0" group="0"/>
+      <geom name="chair_0.accent" type="mesh" mesh="chair_0.accent" material="chair_0.accent" contype="0" conaffinity="0" group="0"/>
+      <geom name="chair_0.collision" type="box" pos="0 0 0.44" size="0.212 0.236 0.44" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+    </body>
+    <body name="chair_1" pos="1.0401 5.1498 0" quat="0 0 0 1">
+      <geom name="chair_1.main" type="mesh" mesh="chair_1.main" material="chair_1.main" contype="0" conaffinity="0" group="0"/>
+      <geom name="chair_1.accent" type="mesh" mesh="chair_1.accent" material="chair_1.accent" contype="0" conaffinity="0" group="0"/>
+      <geom name="chair_1.collision" type="box" pos="0 0 0.4725" size="0.219 0.2585 0.4725" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+    </body>
+    <body name="chair_2" pos="0.7376 3.6803 0" quat="1 0 0 0">
+      <geom name="chair_2.main" type="mesh" mesh="chair_2.main" material="chair_2.main" contype="0" conaffinity="0" group="0"/>
+      <geom name="chair_2.accent" type="mesh" mesh="chair_2.accent" material="chair_2.accent" contype="0" conaffinity="0" group="0"/>
+      <geom name="chair_2.collision" type="box" pos="0 0 0.4305" size="0.2265 0.246 0.4305" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+    </body>
+    <body name="vase_0" pos="1.6423 4.5089 0.765" quat="0 0 0 1">
+      <geom name="vase_0.main" type="mesh" mesh="vase_0.main" material="vase_0.main" contype="0" conaffinity="0" group="0"/>
+      <geom name="vase_0.accent" type="mesh" mesh="vase_0.accent" material="vase_0.accent" contype="0" conaffinity="0" group="0"/>
+      <geom name="vase_0.collision" type="box" pos="0 0 0.168" size="0.077 0.07507 0.168" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+    </body>
+    <body name="cup_1" pos="1.7567 4.3127 0.765" quat="0.70711 0 0 0.70711">
       <geom name="cup_1.main" type="mesh" mesh="cup_1.main" material="cup_1.main" contype="0" conaffinity="0" group="0"/>
       <geom name="cup_1.accent" type="mesh" mesh="cup_1.accent" material="cup_1.accent" contype="0" conaffinity="0" group="0"/>
-      <geom name="cup_1.collision" type="box" pos="0.011 0 0.0495" size="0.0445 0.03266 0.0495" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+      <geom name="cup_1.collision" type="box" pos="0.011 0 0.051" size="0.0465 0.03461 0.051" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
     </body>
-    <body name="plant_2" pos="6.8334 6.6926 0" quat="0 0 0 1">
+    <body name="cup_2" pos="0.6373 4.6448 0.765" quat="-0.70711 0 0 0.70711">
+      <geom name="cup_2.main" type="mesh" mesh="cup_2.main" material="cup_2.main" contype="0" conaffinity="0" group="0"/>
+      <geom name="cup_2.accent" type="mesh" mesh="cup_2.accent" material="cup_2.accent" contype="0" conaffinity="0" group="0"/>
+      <geom name="cup_2.collision" type="box" pos="0.011 0 0.051" size="0.044 0.03217 0.051" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+    </body>
+    <body name="plant_1" pos="0.2591 3.1407 0" quat="1 0 0 0">
+      <geom name="plant_1.main" type="mesh" mesh="plant_1.main" material="plant_1.main" contype="0" conaffinity="0" group="0"/>
+      <geom name="plant_1.accent" type="mesh" mesh="plant_1.accent" material="plant_1.accent" contype="0" conaffinity="0" group="0"/>
+      <geom name="plant_1.collision" type="box" pos="-0.00143 -0.00977 0.36313" size="0.17768 0.20092 0.36313" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+    </body>
+    <body name="sofa_0" pos="5.5995 3.7543 0" quat="0.70711 0 0 0.70711">
+      <geom name="sofa_0.main" type="mesh" mesh="sofa_0.main" material="sofa_0.main" contype="0" conaffinity="0" group="0"/>
+      <geom name="sofa_0.accent" type="mesh" mesh="sofa_0.accent" material="sofa_0.accent" contype="0" conaffinity="0" group="0"/>
+      <geom name="sofa_0.collision" type="box" pos="0 0 0.41" size="0.98 0.4705 0.41" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+    </body>
+    <body name="tv_stand_0" pos="5.0528 0.2835 0" quat="1 0 0 0">
+      <geom name="tv_stand_0.main" type="mesh" mesh="tv_stand_0.main" material="tv_stand_0.main" contype="0" conaffinity="0" group="0"/>
+      <geom name="tv_stand_0.accent" type="mesh" mesh="tv_stand_0.accent" material="tv_stand_0.accent" contype="0" conaffinity="0" group="0"/>
+      <geom name="tv_stand_0.collision" type="box" pos="0 0.005 0.2535" size="0.755 0.2085 0.2535" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+    </body>
+    <body name="television_0" pos="5.0528 0.2885 0.507" quat="1 0 0 0">
+      <geom name="television_0.main" type="mesh" mesh="television_0.main" material="television_0.main" contype="0" conaffinity="0" group="0"/>
+      <geom name="television_0.accent" type="mesh" mesh="television_0.accent" material="television_0.accent" contype="0" conaffinity="0" group="0"/>
+      <geom name="television_0.collision" type="box" pos="0 0 0.349" size="0.5245 0.1295 0.349" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+    </body>
+    <body name="coffee_table_0" pos="4.6518 2.584 0" quat="0.70711 0 0 0.70711">
+      <geom name="coffee_table_0.main" type="mesh" mesh="coffee_table_0.main" material="coffee_table_0.main" contype="0" conaffinity="0" group="0"/>
+      <geom name="coffee_table_0.accent" type="mesh" mesh="coffee_table_0.accent" material="coffee_table_0.accent" contype="0" conaffinity="0" group="0"/>
+      <geom name="coffee_table_0.collision" type="box" pos="0 0 0.2195" size="0.557 0.292 0.2195" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+    </body>
+    <body name="armchair_0" pos="5.4943 1.8661 0" quat="1 0 0 0">
+      <geom name="armchair_0.main" type="mesh" mesh="armchair_0.main" material="armchair_0.main" contype="0" conaffinity="0" group="0"/>
+      <geom name="armchair_0.accent" type="mesh" mesh="armchair_0.accent" material="armchair_0.accent" contype="0" conaffinity="0" group="0"/>
+      <geom name="armchair_0.collision" type="box" pos="0 0 0.486" size="0.4245 0.4235 0.486" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+    </body>
+    <body name="armchair_1" pos="5.1705 1.0015 0" quat="1 0 0 0">
+      <geom name="armchair_1.main" type="mesh" mesh="armchair_1.main" material="armchair_1.main" contype="0" conaffinity="0" group="0"/>
+      <geom name="armchair_1.accent" type="mesh" mesh="armchair_1.accent" material="armchair_1.accent" contype="0" conaffinity="0" group="0"/>
+      <geom name="armchair_1.collision" type="box" pos="0 0 0.4505" size="0.437 0.43 0.4505" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+    </body>
+    <body name="plant_2" pos="5.9035 5.8349 0" quat="0.70711 0 0 0.70711">
       <geom name="plant_2.main" type="mesh" mesh="plant_2.main" material="plant_2.main" contype="0" conaffinity="0" group="0"/>
       <geom name="plant_2.accent" type="mesh" mesh="plant_2.accent" material="plant_2.accent" contype="0" conaffinity="0" group="0"/>
-      <geom name="plant_2.collision" type="box" pos="-0.00339 -0.01146 0.464" size="0.18325 0.16596 0.464" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+      <geom name="plant_2.collision" type="box" pos="0.00932 0.00281 0.37748" size="0.17582 0.16931 0.37748" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
     </body>
-    <camera name="room_0.view" pos="1.885 2.085 1" xyaxes="-0.86603 0.5 0 0 0 1" fovy="60"/>
-    <camera name="room_1.view" pos="0.485 6.385 1" xyaxes="-0.9563 -0.29237 0 0 0 1" fovy="60"/>
-    <camera name="room_2.view" pos="2.785 4.085 1" xyaxes="-0.76604 -0.64279 0 0 0 1" fovy="60"/>
-    <camera name="room_3.view" pos="2.785 6.385 1" xyaxes="-0.13917 -0.99027 0 0 0 1" fovy="60"/>
+    <body name="cup_3" pos="4.4567 2.6184 0.439" quat="0.70711 0 0 0.70711">
+      <geom name="cup_3.main" type="mesh" mesh="cup_3.main" material="cup_3.main" contype="0" conaffinity="0" group="0"/>
+      <geom name="cup_3.accent" type="mesh" mesh="cup_3.accent" material="cup_3.accent" contype="0" conaffinity="0" group="0"/>
+      <geom name="cup_3.collision" type="box" pos="0.011 0 0.0495" size="0.0455 0.03363 0.0495" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+    </body>
+    <camera name="room_0.view" pos="2.885 1.685 1" xyaxes="-0.10453 0.99452 0 0 0 1" fovy="60"/>
+    <camera name="room_1.view" pos="2.885 5.535 1" xyaxes="-0.55919 0.82904 0 0 0 1" fovy="60"/>
+    <camera name="room_2.view" pos="3.835 5.685 1" xyaxes="-0.93358 -0.35837 0 0 0 1" fovy="60"/>
   </worldbody>
 </mujoco>

@@ -43,48 +43,6 @@
     <texture name="room_3.ceiling" type="2d" file="textures/room_3.ceiling.png"/>
     <material name="room_3.ceiling" texture="room_3.ceiling" specular="0" shininess="0" reflectance="0"/>
     <mesh name="room_3.ceiling" file="meshes/room_3.ceiling.obj" inertia="shell"/>
-    <texture name="room_4.floor" type="2d" file="textures/room_4.floor.png"/>
-    <material name="room_4.floor" texture="room_4.floor" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="room_4.floor" file="meshes/room_4.floor.obj" inertia="shell"/>
-    <texture name="room_4.walls" type="2d" file="textures/room_4.walls.png"/>
-    <material name="room_4.walls" texture="room_4.walls" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="room_4.walls" file="meshes/room_4.walls.obj" inertia="shell"/>
-    <texture name="room_4.ceiling" type="2d" file="textures/room_4.ceiling.png"/>
-    <material name="room_4.ceiling" texture="room_4.ceiling" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="room_4.ceiling" file="meshes/room_4.ceiling.obj" inertia="shell"/>
-    <texture name="room_5.floor" type="2d" file="textures/room_5.floor.png"/>
-    <material name="room_5.floor" texture="room_5.floor" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="room_5.floor" file="meshes/room_5.floor.obj" inertia="shell"/>
-    <texture name="room_5.walls" type="2d" file="textures/room_5.walls.png"/>
-    <material name="room_5.walls" texture="room_5.walls" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="room_5.walls" file="meshes/room_5.walls.obj" inertia="shell"/>
-    <texture name="room_5.ceiling" type="2d" file="textures/room_5.ceiling.png"/>
-    <material name="room_5.ceiling" texture="room_5.ceiling" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="room_5.ceiling" file="meshes/room_5.ceiling.obj" inertia="shell"/>
-    <texture name="bed_0.main" type="2d" file="textures/bed_0.main.png"/>
-    <material name="bed_0.main" texture="bed_0.main" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="bed_0.main" file="meshes/bed_0.main.obj" inertia="shell"/>
-    <texture name="bed_0.accent" type="2d" file="textures/bed_0.accent.png"/>
-    <material name="bed_0.accent" texture="bed_0.accent" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="bed_0.accent" file="meshes/bed_0.accent.obj" inertia="shell"/>
-    <texture name="nightstand_0.main" type="2d" file="textures/nightstand_0.main.png"/>
-    <material name="nightstand_0.main" texture="nightstand_0.main" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="nightstand_0.main" file="meshes/nightstand_0.main.obj" inertia="shell"/>
-    <texture name="nightstand_0.accent" type="2d" file="textures/nightstand_0.accent.png"/>
-    <material name="nightstand_0.accent" texture="nightstand_0.accent" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="nightstand_0.accent" file="meshes/nightstand_0.accent.obj" inertia="shell"/>
-    <texture name="table_lamp_0.main" type="2d" file="textures/table_lamp_0.main.png"/>
-    <material name="table_lamp_0.main" texture="table_lamp_0.main" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="table_lamp_0.main" file="meshes/table_lamp_0.main.obj" inertia="shell"/>
-    <texture name="table_lamp_0.accent" type="2d" file="textures/table_lamp_0.accent.png"/>
-    <material name="table_lamp_0.accent" texture="table_lamp_0.accent" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="table_lamp_0.accent" file="meshes/table_lamp_0.accent.obj" inertia="shell"/>
-    <texture name="plant_0.main" type="2d" file="textures/plant_0.main.png"/>
-    <material name="plant_0.main" texture="plant_0.main" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="plant_0.main" file="meshes/plant_0.main.obj" inertia="shell"/>
-    <texture name="plant_0.accent" type="2d" file="textures/plant_0.accent.png"/>
-    <material name="plant_0.accent" texture="plant_0.accent" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="plant_0.accent" file="meshes/plant_0.accent.obj" inertia="shell"/>
     <texture name="sofa_0.main" type="2d" file="textures/sofa_0.main.png"/>
     <material name="sofa_0.main" texture="sofa_0.main" specular="0" shininess="0" reflectance="0"/>
     <mesh name="sofa_0.main" file="meshes/sofa_0.main.obj" inertia="shell"/>
@@ -121,18 +79,24 @@
     <texture name="armchair_0.accent" type="2d" file="textures/armchair_0.accent.png"/>
     <material name="armchair_0.accent" texture="armchair_0.accent" specular="0" shininess="0" reflectance="0"/>
     <mesh name="armchair_0.accent" file="meshes/armchair_0.accent.obj" inertia="shell"/>
+    <texture name="bookshelf_0.main" type="2d" file="textures/bookshelf_0.main.png"/>
+    <material name="bookshelf_0.main" texture="bookshelf_0.main" specular="0" shininess="0" reflectance="0"/>
+    <mesh name="bookshelf_0.main" file="meshes/bookshelf_0.main.obj" inertia="shell"/>
+    <texture name="bookshelf_0.accent" type="2d" file="textures/bookshelf_0.accent.png"/>
+    <material name="bookshelf_0.accent" texture="bookshelf_0.accent" specular="0" shininess="0" reflectance="0"/>
+    <mesh name="bookshelf_0.accent" file="meshes/bookshelf_0.accent.obj" inertia="shell"/>
+    <texture name="plant_0.main" type="2d" file="textures/plant_0.main.png"/>
+    <material name="plant_0.main" texture="plant_0.main" specular="0" shininess="0" reflectance="0"/>
+    <mesh name="plant_0.main" file="meshes/plant_0.main.obj" inertia="shell"/>
+    <texture name="plant_0.accent" type="2d" file="textures/plant_0.accent.png"/>
+    <material name="plant_0.accent" texture="plant_0.accent" specular="0" shininess="0" reflectance="0"/>
+    <mesh name="plant_0.accent" file="meshes/plant_0.accent.obj" inertia="shell"/>
     <texture name="plant_1.main" type="2d" file="textures/plant_1.main.png"/>
     <material name="plant_1.main" texture="plant_1.main" specular="0" shininess="0" reflectance="0"/>
     <mesh name="plant_1.main" file="meshes/plant_1.main.obj" inertia="shell"/>
     <texture name="plant_1.accent" type="2d" file="textures/plant_1.accent.png"/>
     <material name="plant_1.accent" texture="plant_1.accent" specular="0" shininess="0" reflectance="0"/>
     <mesh name="plant_1.accent" file="meshes/plant_1.accent.obj" inertia="shell"/>
-    <texture name="plant_2.main" type="2d" file="textures/plant_2.main.png"/>
-    <material name="plant_2.main" texture="plant_2.main" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="plant_2.main" file="meshes/plant_2.main.obj" inertia="shell"/>
-    <texture name="plant_2.accent" type="2d" file="textures/plant_2.accent.png"/>
-    <material name="plant_2.accent" texture="plant_2.accent" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="plant_2.accent" file="meshes/plant_2.accent.obj" inertia="shell"/>
     <texture name="fruit_bowl_0.main" type="2d" file="textures/fruit_bowl_0.main.png"/>
     <material name="fruit_bowl_0.main" texture="fruit_bowl_0.main" specular="0" shininess="0" reflectance="0"/>
     <mesh name="fruit_bowl_0.main" file="meshes/fruit_bowl_0.main.obj" inertia="shell"/>
@@ -145,60 +109,6 @@
     <texture name="cup_0.accent" type="2d" file="textures/cup_0.accent.png"/>
     <material name="cup_0.accent" texture="cup_0.accent" specular="0" shininess="0" reflectance="0"/>
     <mesh name="cup_0.accent" file="meshes/cup_0.accent.obj" inertia="shell"/>
-    <texture name="laptop_0.main" type="2d" file="textures/laptop_0.main.png"/>
-    <material name="laptop_0.main" texture="laptop_0.main" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="laptop_0.main" file="meshes/laptop_0.main.obj" inertia="shell"/>
-    <texture name="laptop_0.accent" type="2d" file="textures/laptop_0.accent.png"/>
-    <material name="laptop_0.accent" texture="laptop_0.accent" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="laptop_0.accent" file="meshes/laptop_0.accent.obj" inertia="shell"/>
-    <texture name="coat_rack_0.main" type="2d" file="textures/coat_rack_0.main.png"/>
-    <material name="coat_rack_0.main" texture="coat_rack_0.main" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="coat_rack_0.main" file="meshes/coat_rack_0.main.obj" inertia="shell"/>
-    <texture name="coat_rack_0.accent" type="2d" file="textures/coat_rack_0.accent.png"/>
-    <material name="coat_rack_0.accent" texture="coat_rack_0.accent" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="coat_rack_0.accent" file="meshes/coat_rack_0.accent.obj" inertia="shell"/>
-    <texture name="plant_3.main" type="2d" file="textures/plant_3.main.png"/>
-    <material name="plant_3.main" texture="plant_3.main" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="plant_3.main" file="meshes/plant_3.main.obj" inertia="shell"/>
-    <texture name="plant_3.accent" type="2d" file="textures/plant_3.accent.png"/>
-    <material name="plant_3.accent" texture="plant_3.accent" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="plant_3.accent" file="meshes/plant_3.accent.obj" inertia="shell"/>
-    <texture name="mirror_0.main" type="2d" file="textures/mirror_0.main.png"/>
-    <material name="mirror_0.main" texture="mirror_0.main" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="mirror_0.main" file="meshes/mirror_0.main.obj" inertia="shell"/>
-    <texture name="mirror_0.accent" type="2d" file="textures/mirror_0.accent.png"/>
-    <material name="mirror_0.accent" texture="mirror_0.accent" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="mirror_0.accent" file="meshes/mirror_0.accent.obj" inertia="shell"/>
-    <texture name="dining_table_0.main" type="2d" file="textures/dining_table_0.main.png"/>
-    <material name="dining_table_0.main" texture="dining_table_0.main" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="dining_table_0.main" file="meshes/dining_table_0.main.obj" inertia="shell"/>
-    <texture name="dining_table_0.accent" type="2d" file="textures/dining_table_0.accent.png"/>
-    <material name="dining_table_0.accent" texture="dining_table_0.accent" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="dining_table_0.accent" file="meshes/dining_table_0.accent.obj" inertia="shell"/>
-    <texture name="chair_0.main" type="2d" file="textures/chair_0.main.png"/>
-    <material name="chair_0.main" texture="chair_0.main" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="chair_0.main" file="meshes/chair_0.main.obj" inertia="shell"/>
-    <texture name="chair_0.accent" type="2d" file="textures/chair_0.accent.png"/>
-    <material name="chair_0.accent" texture="chair_0.accent" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="chair_0.accent" file="meshes/chair_0.accent.obj" inertia="shell"/>
-    <texture name="chair_1.main" type="2d" file="textures/chair_1.main.png"/>
-    <material name="chair_1.main" texture="chair_1.main" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="chair_1.main" file="meshes/chair_1.main.obj" inertia="shell"/>
-    <texture name="chair_1.accent" type="2d" file="textures/chair_1.accent.png"/>
-    <material name="chair_1.accent" texture="chair_1.accent" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="chair_1.accent" file="meshes/chair_1.accent.obj" inertia="shell"/>
-    <texture name="chair_2.main" type="2d" file="textures/chair_2.main.png"/>
-    <material name="chair_2.main" texture="chair_2.main" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="chair_2.main" file="meshes/chair_2.main.obj" inertia="shell"/>
-    <texture name="chair_2.accent" type="2d" file="textures/chair_2.accent.png"/>
-    <material name="chair_2.accent" texture="chair_2.accent" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="chair_2.accent" file="meshes/chair_2.accent.obj" inertia="shell"/>
-    <texture name="cup_1.main" type="2d" file="textures/cup_1.main.png"/>
-    <material name="cup_1.main" texture="cup_1.main" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="cup_1.main" file="meshes/cup_1.main.obj" inertia="shell"/>
-    <texture name="cup_1.accent" type="2d" file="textures/cup_1.accent.png"/>
-    <material name="cup_1.accent" texture="cup_1.accent" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="cup_1.accent" file="meshes/cup_1.accent.obj" inertia="shell"/>
     <texture name="bathtub_0.main" type="2d" file="textures/bathtub_0.main.png"/>
     <material name="bathtub_0.main" texture="bathtub_0.main" specular="0" shininess="0" reflectance="0"/>
     <mesh name="bathtub_0.main" file="meshes/bathtub_0.main.obj" inertia="shell"/>
@@ -217,12 +127,18 @@
     <texture name="bathroom_sink_0.accent" type="2d" file="textures/bathroom_sink_0.accent.png"/>
     <material name="bathroom_sink_0.accent" texture="bathroom_sink_0.accent" specular="0" shininess="0" reflectance="0"/>
     <mesh name="bathroom_sink_0.accent" file="meshes/bathroom_sink_0.accent.obj" inertia="shell"/>
-    <texture name="mirror_1.main" type="2d" file="textures/mirror_1.main.png"/>
-    <material name="mirror_1.main" texture="mirror_1.main" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="mirror_1.main" file="meshes/mirror_1.main.obj" inertia="shell"/>
-    <texture name="mirror_1.accent" type="2d" file="textures/mirror_1.accent.png"/>
-    <material name="mirror_1.accent" texture="mirror_1.accent" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="mirror_1.accent" file="meshes/mirror_1.accent.obj" inertia="shell"/>
+    <texture name="mirror_0.main" type="2d" file="textures/mirror_0.main.png"/>
+    <material name="mirror_0.main" texture="mirror_0.main" specular="0" shininess="0" reflectance="0"/>
+    <mesh name="mirror_0.main" file="meshes/mirror_0.main.obj" inertia="shell"/>
+    <texture name="mirror_0.accent" type="2d" file="textures/mirror_0.accent.png"/>
+    <material name="mirror_0.accent" texture="mirror_0.accent" specular="0" shininess="0" reflectance="0"/>
+    <mesh name="mirror_0.accent" file="meshes/mirror_0.accent.obj" inertia="shell"/>
+    <texture name="washing_machine_0.main" type="2d" file="textures/washing_machine_0.main.png"/>
+    <material name="washing_machine_0.main" texture="washing_machine_0.main" specular="0" shininess="0" reflectance="0"/>
+    <mesh name="washing_machine_0.main" file="meshes/washing_machine_0.main.obj" inertia="shell"/>
+    <texture name="washing_machine_0.accent" type="2d" file="textures/washing_machine_0.accent.png"/>
+    <material name="washing_machine_0.accent" texture="washing_machine_0.accent" specular="0" shininess="0" reflectance="0"/>
+    <mesh name="washing_machine_0.accent" file="meshes/washing_machine_0.accent.obj" inertia="shell"/>
     <texture name="fridge_0.main" type="2d" file="textures/fridge_0.main.png"/>
     <material name="fridge_0.main" texture="fridge_0.main" specular="0" shininess="0" reflectance="0"/>
     <mesh name="fridge_0.main" file="meshes/fridge_0.main.obj" inertia="shell"/>
@@ -253,12 +169,6 @@
     <texture name="kitchen_cabinet_1.accent" type="2d" file="textures/kitchen_cabinet_1.accent.png"/>
     <material name="kitchen_cabinet_1.accent" texture="kitchen_cabinet_1.accent" specular="0" shininess="0" reflectance="0"/>
     <mesh name="kitchen_cabinet_1.accent" file="meshes/kitchen_cabinet_1.accent.obj" inertia="shell"/>
-    <texture name="kitchen_cabinet_2.main" type="2d" file="textures/kitchen_cabinet_2.main.png"/>
-    <material name="kitchen_cabinet_2.main" texture="kitchen_cabinet_2.main" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="kitchen_cabinet_2.main" file="meshes/kitchen_cabinet_2.main.obj" inertia="shell"/>
-    <texture name="kitchen_cabinet_2.accent" type="2d" file="textures/kitchen_cabinet_2.accent.png"/>
-    <material name="kitchen_cabinet_2.accent" texture="kitchen_cabinet_2.accent" specular="0" shininess="0" reflectance="0"/>
-    <mesh name="kitchen_cabinet_2.accent" file="meshes/kitchen_cabinet_2.accent.obj" inertia="shell"/>
     <texture name="microwave_0.main" type="2d" file="textures/microwave_0.main.png"/>
     <material name="microwave_0.main" texture="microwave_0.main" specular="0" shininess="0" reflectance="0"/>
     <mesh name="microwave_0.main" file="meshes/microwave_0.main.obj" inertia="shell"/>
@@ -271,6 +181,48 @@
     <texture name="kettle_0.accent" type="2d" file="textures/kettle_0.accent.png"/>
     <material name="kettle_0.accent" texture="kettle_0.accent" specular="0" shininess="0" reflectance="0"/>
     <mesh name="kettle_0.accent" file="meshes/kettle_0.accent.obj" inertia="shell"/>
+    <texture name="cup_1.main" type="2d" file="textures/cup_1.main.png"/>
+    <material name="cup_1.main" texture="cup_1.main" specular="0" shininess="0" reflectance="0"/>
+    <mesh name="cup_1.main" file="meshes/cup_1.main.obj" inertia="shell"/>
+    <texture name="cup_1.accent" type="2d" file="textures/cup_1.accent.png"/>
+    <material name="cup_1.accent" texture="cup_1.accent" specular="0" shininess="0" reflectance="0"/>
+    <mesh name="cup_1.accent" file="meshes/cup_1.accent.obj" inertia="shell"/>
+    <texture name="cup_2.main" type="2d" file="textures/cup_2.main.png"/>
+    <material name="cup_2.main" texture="cup_2.main" specular="0" shininess="0" reflectance="0"/>
+    <mesh name="cup_2.main" file="meshes/cup_2.main.obj" inertia="shell"/>
+    <texture name="cup_2.accent" type="2d" file="textures/cup_2.accent.png"/>
+    <material name="cup_2.accent" texture="cup_2.accent" specular="0" shininess="0" reflectance="0"/>
+    <mesh name="cup_2.accent" file="meshes/cup_2.accent.obj" inertia="shell"/>
+    <texture name="plant_2.main" type="2d" file="textures/plant_2.main.png"/>
+    <material name="plant_2.main" texture="plant_2.main" specular="0" shininess="0" reflectance="0"/>
+    <mesh name="plant_2.main" file="meshes/plant_2.main.obj" inertia="shell"/>
+    <texture name="plant_2.accent" type="2d" file="textures/plant_2.accent.png"/>
+    <material name="plant_2.accent" texture="plant_2.accent" specular="0" shininess="0" reflectance="0"/>
+    <mesh name="plant_2.accent" file="meshes/plant_2.accent.obj" inertia="shell"/>
+    <texture name="bed_0.main" type="2d" file="textures/bed_0.main.png"/>
+    <material name="bed_0.main" texture="bed_0.main" specular="0" shininess="0" reflectance="0"/>
+    <mesh name="bed_0.main" file="meshes/bed_0.main.obj" inertia="shell"/>
+    <texture name="bed_0.accent" type="2d" file="textures/bed_0.accent.png"/>
+    <material name="bed_0.accent" texture="bed_0.accent" specular="0" shininess="0" reflectance="0"/>
+    <mesh name="bed_0.accent" file="meshes/bed_0.accent.obj" inertia="shell"/>
+    <texture name="nightstand_0.main" type="2d" file="textures/nightstand_0.main.png"/>
+    <material name="nightstand_0.main" texture="nightstand_0.main" specular="0" shininess="0" reflectance="0"/>
+    <mesh name="nightstand_0.main" file="meshes/nightstand_0.main.obj" inertia="shell"/>
+    <texture name="nightstand_0.accent" type="2d" file="textures/nightstand_0.accent.png"/>
+    <material name="nightstand_0.accent" texture="nightstand_0.accent" specular="0" shininess="0" reflectance="0"/>
+    <mesh name="nightstand_0.accent" file="meshes/nightstand_0.accent.obj" inertia="shell"/>
+    <texture name="wardrobe_0.main" type="2d" file="textures/wardrobe_0.main.png"/>
+    <material name="wardrobe_0.main" texture="wardrobe_0.main" specular="0" shininess="0" reflectance="0"/>
+    <mesh name="wardrobe_0.main" file="meshes/wardrobe_0.main.obj" inertia="shell"/>
+    <texture name="wardrobe_0.accent" type="2d" file="textures/wardrobe_0.accent.png"/>
+    <material name="wardrobe_0.accent" texture="wardrobe_0.accent" specular="0" shininess="0" reflectance="0"/>
+    <mesh name="wardrobe_0.accent" file="meshes/wardrobe_0.accent.obj" inertia="shell"/>
+    <texture name="table_lamp_0.main" type="2d" file="textures/table_lamp_0.main.png"/>
+    <material name="table_lamp_0.main" texture="table_lamp_0.main" specular="0" shininess="0" reflectance="0"/>
+    <mesh name="table_lamp_0.main" file="meshes/table_lamp_0.main.obj" inertia="shell"/>
+    <texture name="table_lamp_0.accent" type="2d" file="textures/table_lamp_0.accent.png"/>
+    <material name="table_lamp_0.accent" texture="table_lamp_0.accent" specular="0" shininess="0" reflectance="0"/>
+    <mesh name="table_lamp_0.accent" file="meshes/table_lamp_0.accent.obj" inertia="shell"/>
     <material name="lamp" rgba="1 1 0.92 1" emission="1" specular="0"/>
   </asset>
   <worldbody>
@@ -279,257 +231,204 @@
       <geom name="room_0.floor" type="mesh" mesh="room_0.floor" material="room_0.floor" contype="0" conaffinity="0" group="0"/>
       <geom name="room_0.walls" type="mesh" mesh="room_0.walls" material="room_0.walls" contype="0" conaffinity="0" group="0"/>
       <geom name="room_0.ceiling" type="mesh" mesh="room_0.ceiling" material="room_0.ceiling" contype="0" conaffinity="0" group="0"/>
-      <geom name="room_0.wall0" type="box" pos="1.9 0.03 1.3" size="1.9 0.03 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_0.wall1" type="box" pos="0.245 3.32 1.3" size="0.245 0.03 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_0.wall2" type="box" pos="2.645 3.32 1.3" size="1.155 0.03 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_0.wall3" type="box" pos="0.03 1.675 1.3" size="0.03 1.675 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_0.wall4" type="box" pos="3.77 1.675 1.3" size="0.03 1.675 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_0.lamp" type="cylinder" pos="1.9 1.675 2.59" size="0.18 0.01" material="lamp" contype="0" conaffinity="0" group="0"/>
-      <light name="room_0.light" pos="1.9 1.675 2.55" dir="0 0 -1" directional="false" castshadow="false" cutoff="75" exponent="1" attenuation="1 0 0.04" diffuse="0.55 0.55 0.55" ambient="0.06 0.06 0.06" specular="0 0 0"/>
+      <geom name="room_0.wall0" type="box" pos="1.75 0.03 1.3" size="1.75 0.03 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+      <geom name="room_0.wall1" type="box" pos="1.75 4.97 1.3" size="1.75 0.03 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+      <geom name="room_0.wall2" type="box" pos="0.03 2.5 1.3" size="0.03 2.5 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+      <geom name="room_0.wall3" type="box" pos="3.47 0.7475 1.3" size="0.03 0.7475 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+      <geom name="room_0.wall4" type="box" pos="3.47 2.96 1.3" size="0.03 0.515 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+      <geom name="room_0.wall5" type="box" pos="3.47 4.7125 1.3" size="0.03 0.2875 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+      <geom name="room_0.lamp" type="cylinder" pos="1.75 2.5 2.59" size="0.18 0.01" material="lamp" contype="0" conaffinity="0" group="0"/>
+      <light name="room_0.light" pos="1.75 2.5 2.55" dir="0 0 -1" directional="false" castshadow="false" cutoff="75" exponent="1" attenuation="1 0 0.04" diffuse="0.55 0.55 0.55" ambient="0.06 0.06 0.06" specular="0 0 0"/>
     </body>
     <body name="room_1">
       <geom name="room_1.floor" type="mesh" mesh="room_1.floor" material="room_1.floor" contype="0" conaffinity="0" group="0"/>
       <geom name="room_1.walls" type="mesh" mesh="room_1.walls" material="room_1.walls" contype="0" conaffinity="0" group="0"/>
       <geom name="room_1.ceiling" type="mesh" mesh="room_1.ceiling" material="room_1.ceiling" contype="0" conaffinity="0" group="0"/>
-      <geom name="room_1.wall0" type="box" pos="7.4 0.03 1.3" size="3.6 0.03 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_1.wall1" type="box" pos="5.615 3.32 1.3" size="1.815 0.03 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_1.wall2" type="box" pos="9.715 3.32 1.3" size="1.285 0.03 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_1.wall3" type="box" pos="3.83 1.675 1.3" size="0.03 1.675 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_1.wall4" type="box" pos="10.97 1.675 1.3" size="0.03 1.675 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_1.lamp" type="cylinder" pos="7.4 1.675 2.59" size="0.18 0.01" material="lamp" contype="0" conaffinity="0" group="0"/>
-      <light name="room_1.light" pos="7.4 1.675 2.55" dir="0 0 -1" directional="false" castshadow="false" cutoff="75" exponent="1" attenuation="1 0 0.04" diffuse="0.55 0.55 0.55" ambient="0.06 0.06 0.06" specular="0 0 0"/>
+      <geom name="room_1.wall0" type="box" pos="1.75 5.03 1.3" size="1.75 0.03 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+      <geom name="room_1.wall1" type="box" pos="1.75 6.87 1.3" size="1.75 0.03 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+      <geom name="room_1.wall2" type="box" pos="0.03 5.95 1.3" size="0.03 0.95 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+      <geom name="room_1.wall3" type="box" pos="3.47 5.1875 1.3" size="0.03 0.1875 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+      <geom name="room_1.wall4" type="box" pos="3.47 6.6125 1.3" size="0.03 0.2875 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+      <geom name="room_1.lamp" type="cylinder" pos="1.75 5.95 2.59" size="0.18 0.01" material="lamp" contype="0" conaffinity="0" group="0"/>
+      <light name="room_1.light" pos="1.75 5.95 2.55" dir="0 0 -1" directional="false" castshadow="false" cutoff="75" exponent="1" attenuation="1 0 0.04" diffuse="0.55 0.55 0.55" ambient="0.06 0.06 0.06" specular="0 0 0"/>
     </body>
     <body name="room_2">
       <geom name="room_2.floor" type="mesh" mesh="room_2.floor" material="room_2.floor" contype="0" conaffinity="0" group="0"/>
       <geom name="room_2.walls" type="mesh" mesh="room_2.walls" material="room_2.walls" contype="0" conaffinity="0" group="0"/>
       <geom name="room_2.ceiling" type="mesh" mesh="room_2.ceiling" material="room_2.ceiling" contype="0" conaffinity="0" group="0"/>
-      <geom name="room_2.wall0" type="box" pos="0.245 3.38 1.3" size="0.245 0.03 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_2.wall1" type="box" pos="4.46 3.38 1.3" size="2.97 0.03 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_2.wall2" type="box" pos="9.715 3.38 1.3" size="1.285 0.03 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_2.wall3" type="box" pos="0.9975 5.07 1.3" size="0.9975 0.03 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_2.wall4" type="box" pos="3.8625 5.07 1.3" size="0.9175 0.03 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_2.wall5" type="box" pos="6.945 5.07 1.3" size="1.265 0.03 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_2.wall6" type="box" pos="10.055 5.07 1.3" size="0.945 0.03 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_2.wall7" type="box" pos="0.03 4.225 1.3" size="0.03 0.875 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_2.wall8" type="box" pos="10.97 4.225 1.3" size="0.03 0.875 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_2.lamp" type="cylinder" pos="5.5 4.225 2.59" size="0.18 0.01" material="lamp" contype="0" conaffinity="0" group="0"/>
-      <light name="room_2.light" pos="5.5 4.225 2.55" dir="0 0 -1" directional="false" castshadow="false" cutoff="75" exponent="1" attenuation="1 0 0.04" diffuse="0.55 0.55 0.55" ambient="0.06 0.06 0.06" specular="0 0 0"/>
+      <geom name="room_2.wall0" type="box" pos="5.3 0.03 1.3" size="1.8 0.03 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+      <geom name="room_2.wall1" type="box" pos="5.3 2.82 1.3" size="1.8 0.03 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+      <geom name="room_2.wall2" type="box" pos="3.53 0.7475 1.3" size="0.03 0.7475 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+      <geom name="room_2.wall3" type="box" pos="3.53 2.6475 1.3" size="0.03 0.2025 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+      <geom name="room_2.wall4" type="box" pos="7.07 1.425 1.3" size="0.03 1.425 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+      <geom name="room_2.lamp" type="cylinder" pos="5.3 1.425 2.59" size="0.18 0.01" material="lamp" contype="0" conaffinity="0" group="0"/>
+      <light name="room_2.light" pos="5.3 1.425 2.55" dir="0 0 -1" directional="false" castshadow="false" cutoff="75" exponent="1" attenuation="1 0 0.04" diffuse="0.55 0.55 0.55" ambient="0.06 0.06 0.06" specular="0 0 0"/>
     </body>
     <body name="room_3">
       <geom name="room_3.floor" type="mesh" mesh="room_3.floor" material="room_3.floor" contype="0" conaffinity="0" group="0"/>
       <geom name="room_3.walls" type="mesh" mesh="room_3.walls" material="room_3.walls" contype="0" conaffinity="0" group="0"/>
       <geom name="room_3.ceiling" type="mesh" mesh="room_3.ceiling" material="room_3.ceiling" contype="0" conaffinity="0" group="0"/>
-      <geom name="room_3.wall0" type="box" pos="0.9975 5.13 1.3" size="0.9975 0.03 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_3.wall1" type="box" pos="3.4725 5.13 1.3" size="0.5275 0.03 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_3.wall2" type="box" pos="2 7.67 1.3" size="2 0.03 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_3.wall3" type="box" pos="0.03 6.4 1.3" size="0.03 1.3 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_3.wall4" type="box" pos="3.97 6.4 1.3" size="0.03 1.3 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_3.lamp" type="cylinder" pos="2 6.4 2.59" size="0.18 0.01" material="lamp" contype="0" conaffinity="0" group="0"/>
-      <light name="room_3.light" pos="2 6.4 2.55" dir="0 0 -1" directional="false" castshadow="false" cutoff="75" exponent="1" attenuation="1 0 0.04" diffuse="0.55 0.55 0.55" ambient="0.06 0.06 0.06" specular="0 0 0"/>
+      <geom name="room_3.wall0" type="box" pos="5.3 2.88 1.3" size="1.8 0.03 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+      <geom name="room_3.wall1" type="box" pos="5.3 6.87 1.3" size="1.8 0.03 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+      <geom name="room_3.wall2" type="box" pos="3.53 3.1625 1.3" size="0.03 0.3125 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+      <geom name="room_3.wall3" type="box" pos="3.53 4.9 1.3" size="0.03 0.475 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+      <geom name="room_3.wall4" type="box" pos="3.53 6.6125 1.3" size="0.03 0.2875 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+      <geom name="room_3.wall5" type="box" pos="7.07 4.875 1.3" size="0.03 2.025 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+      <geom name="room_3.lamp" type="cylinder" pos="5.3 4.875 2.59" size="0.18 0.01" material="lamp" contype="0" conaffinity="0" group="0"/>
+      <light name="room_3.light" pos="5.3 4.875 2.55" dir="0 0 -1" directional="false" castshadow="false" cutoff="75" exponent="1" attenuation="1 0 0.04" diffuse="0.55 0.55 0.55" ambient="0.06 0.06 0.06" specular="0 0 0"/>
     </body>
-    <body name="room_4">
-      <geom name="room_4.floor" type="mesh" mesh="room_4.floor" material="room_4.floor" contype="0" conaffinity="0" group="0"/>
-      <geom name="room_4.walls" type="mesh" mesh="room_4.walls" material="room_4.walls" contype="0" conaffinity="0" group="0"/>
-      <geom name="room_4.ceiling" type="mesh" mesh="room_4.ceiling" material="room_4.ceiling" contype="0" conaffinity="0" group="0"/>
-      <geom name="room_4.wall0" type="box" pos="4.39 5.13 1.3" size="0.39 0.03 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_4.wall1" type="box" pos="6.04 5.13 1.3" size="0.36 0.03 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_4.wall2" type="box" pos="5.2 7.67 1.3" size="1.2 0.03 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_4.wall3" type="box" pos="4.03 6.4 1.3" size="0.03 1.3 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_4.wall4" type="box" pos="6.37 6.4 1.3" size="0.03 1.3 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_4.lamp" type="cylinder" pos="5.2 6.4 2.59" size="0.18 0.01" material="lamp" contype="0" conaffinity="0" group="0"/>
-      <light name="room_4.light" pos="5.2 6.4 2.55" dir="0 0 -1" directional="false" castshadow="false" cutoff="75" exponent="1" attenuation="1 0 0.04" diffuse="0.55 0.55 0.55" ambient="0.06 0.06 0.06" specular="0 0 0"/>
-    </body>
-    <body name="room_5">
-      <geom name="room_5.floor" type="mesh" mesh="room_5.floor" material="room_5.floor" contype="0" conaffinity="0" group="0"/>
-      <geom name="room_5.walls" type="mesh" mesh="room_5.walls" material="room_5.walls" contype="0" conaffinity="0" group="0"/>
-      <geom name="room_5.ceiling" type="mesh" mesh="room_5.ceiling" material="room_5.ceiling" contype="0" conaffinity="0" group="0"/>
-      <geom name="room_5.wall0" type="box" pos="7.305 5.13 1.3" size="0.905 0.03 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_5.wall1" type="box" pos="10.055 5.13 1.3" size="0.945 0.03 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_5.wall2" type="box" pos="8.7 7.67 1.3" size="2.3 0.03 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_5.wall3" type="box" pos="6.43 6.4 1.3" size="0.03 1.3 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_5.wall4" type="box" pos="10.97 6.4 1.3" size="0.03 1.3 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_5.lamp" type="cylinder" pos="8.7 6.4 2.59" size="0.18 0.01" material="lamp" contype="0" conaffinity="0" group="0"/>
-      <light name="room_5.light" pos="8.7 6.4 2.55" dir="0 0 -1" directional="false" castshadow="false" cutoff="75" exponent="1" attenuation="1 0 0.04" diffuse="0.55 0.55 0.55" ambient="0.06 0.06 0.06" specular="0 0 0"/>
-    </body>
-    <body name="bed_0" pos="1.227 1.1035 0" quat="1 0 0 0">
-      <geom name="bed_0.main" type="mesh" mesh="bed_0.main" material="bed_0.main" contype="0" conaffinity="0" group="0"/>
-      <geom name="bed_0.accent" type="mesh" mesh="bed_0.accent" material="bed_0.accent" contype="0" conaffinity="0" group="0"/>
-      <geom name="bed_0.collision" type="box" pos="0 0 0.494" size="0.7815 1.0235 0.494" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-    </body>
-    <body name="nightstand_0" pos="2.2685 0.3035 0" quat="1 0 0 0">
-      <geom name="nightstand_0.main" type="mesh" mesh="nightstand_0.main" material="nightstand_0.main" contype="0" conaffinity="0" group="0"/>
-      <geom name="nightstand_0.accent" type="mesh" mesh="nightstand_0.accent" material="nightstand_0.accent" contype="0" conaffinity="0" group="0"/>
-      <geom name="nightstand_0.collision" type="box" pos="0 0.01 0.2685" size="0.21 0.2335 0.2685" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-    </body>
-    <body name="table_lamp_0" pos="2.2506 0.3368 0.537" quat="-0.70711 0 0 0.70711">
-      <geom name="table_lamp_0.main" type="mesh" mesh="table_lamp_0.main" material="table_lamp_0.main" contype="0" conaffinity="0" group="0"/>
-      <geom name="table_lamp_0.accent" type="mesh" mesh="table_lamp_0.accent" material="table_lamp_0.accent" contype="0" conaffinity="0" group="0"/>
-      <geom name="table_lamp_0.collision" type="box" pos="0 0 0.241" size="0.1385 0.1385 0.241" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-    </body>
-    <body name="plant_0" pos="3.5355 0.2809 0" quat="1 0 0 0">
-      <geom name="plant_0.main" type="mesh" mesh="plant_0.main" material="plant_0.main" contype="0" conaffinity="0" group="0"/>
-      <geom name="plant_0.accent" type="mesh" mesh="plant_0.accent" material="plant_0.accent" contype="0" conaffinity="0" group="0"/>
-      <geom name="plant_0.collision" type="box" pos="0.00339 -0.01513 0.36347" size="0.18111 0.18576 0.36347" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-    </body>
-    <body name="sofa_0" pos="6.2855 0.535 0" quat="1 0 0 0">
+    <body name="sofa_0" pos="0.522 3.2882 0" quat="-0.70711 0 0 0.70711">
       <geom name="sofa_0.main" type="mesh" mesh="sofa_0.main" material="sofa_0.main" contype="0" conaffinity="0" group="0"/>
       <geom name="sofa_0.accent" type="mesh" mesh="sofa_0.accent" material="sofa_0.accent" contype="0" conaffinity="0" group="0"/>
-      <geom name="sofa_0.collision" type="box" pos="0 0 0.4435" size="1.0385 0.455 0.4435" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+      <geom name="sofa_0.collision" type="box" pos="0 0 0.4195" size="0.924 0.442 0.4195" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
     </body>
-    <body name="tv_stand_0" pos="9.438 0.296 0" quat="1 0 0 0">
+    <body name="tv_stand_0" pos="1.1879 0.285 0" quat="1 0 0 0">
       <geom name="tv_stand_0.main" type="mesh" mesh="tv_stand_0.main" material="tv_stand_0.main" contype="0" conaffinity="0" group="0"/>
       <geom name="tv_stand_0.accent" type="mesh" mesh="tv_stand_0.accent" material="tv_stand_0.accent" contype="0" conaffinity="0" group="0"/>
-      <geom name="tv_stand_0.collision" type="box" pos="0 0.005 0.2635" size="0.7995 0.221 0.2635" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+      <geom name="tv_stand_0.collision" type="box" pos="0 0.005 0.2415" size="0.691 0.21 0.2415" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
     </body>
-    <body name="television_0" pos="9.438 0.301 0.527" quat="1 0 0 0">
+    <body name="television_0" pos="1.1879 0.29 0.483" quat="1 0 0 0">
       <geom name="television_0.main" type="mesh" mesh="television_0.main" material="television_0.main" contype="0" conaffinity="0" group="0"/>
       <geom name="television_0.accent" type="mesh" mesh="television_0.accent" material="television_0.accent" contype="0" conaffinity="0" group="0"/>
-      <geom name="television_0.collision" type="box" pos="0 0 0.3815" size="0.59 0.1165 0.3815" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+      <geom name="television_0.collision" type="box" pos="0 0 0.311" size="0.5835 0.1205 0.311" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
     </body>
-    <body name="rug_0" pos="7.6067 1.7248 0" quat="0 0 0 1">
+    <body name="rug_0" pos="1.8045 2.3053 0" quat="0.70711 0 0 0.70711">
       <geom name="rug_0.main" type="mesh" mesh="rug_0.main" material="rug_0.main" contype="0" conaffinity="0" group="0"/>
       <geom name="rug_0.accent" type="mesh" mesh="rug_0.accent" material="rug_0.accent" contype="0" conaffinity="0" group="0"/>
     </body>
-    <body name="coffee_table_0" pos="7.6088 1.7062 0.008" quat="1 0 0 0">
+    <body name="coffee_table_0" pos="1.7367 2.458 0.008" quat="0.70711 0 0 0.70711">
       <geom name="coffee_table_0.main" type="mesh" mesh="coffee_table_0.main" material="coffee_table_0.main" contype="0" conaffinity="0" group="0"/>
       <geom name="coffee_table_0.accent" type="mesh" mesh="coffee_table_0.accent" material="coffee_table_0.accent" contype="0" conaffinity="0" group="0"/>
-      <geom name="coffee_table_0.collision" type="box" pos="0 0 0.219" size="0.5875 0.2975 0.219" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+      <geom name="coffee_table_0.collision" type="box" pos="0 0 0.2055" size="0.5845 0.2855 0.2055" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
     </body>
-    <body name="armchair_0" pos="9.7633 1.9814 0" quat="0.70711 0 0 0.70711">
+    <body name="armchair_0" pos="1.5987 4.3239 0" quat="0 0 0 1">
       <geom name="armchair_0.main" type="mesh" mesh="armchair_0.main" material="armchair_0.main" contype="0" conaffinity="0" group="0"/>
       <geom name="armchair_0.accent" type="mesh" mesh="armchair_0.accent" material="armchair_0.accent" contype="0" conaffinity="0" group="0"/>
-      <geom name="armchair_0.collision" type="box" pos="0 0 0.438" size="0.474 0.446 0.438" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+      <geom name="armchair_0.collision" type="box" pos="0 0 0.463" size="0.446 0.4065 0.463" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
     </body>
-    <body name="plant_1" pos="10.7689 3.1189 0" quat="0.70711 0 0 0.70711">
+    <body name="bookshelf_0" pos="0.2475 0.6689 0" quat="-0.70711 0 0 0.70711">
+      <geom name="bookshelf_0.main" type="mesh" mesh="bookshelf_0.main" material="bookshelf_0.main" contype="0" conaffinity="0" group="0"/>
+      <geom name="bookshelf_0.accent" type="mesh" mesh="bookshelf_0.accent" material="bookshelf_0.accent" contype="0" conaffinity="0" group="0"/>
+      <geom name="bookshelf_0.collision" type="box" pos="0 0 0.954" size="0.459 0.1675 0.954" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+    </body>
+    <body name="plant_0" pos="0.2637 4.6934 0" quat="-0.70711 0 0 0.70711">
+      <geom name="plant_0.main" type="mesh" mesh="plant_0.main" material="plant_0.main" contype="0" conaffinity="0" group="0"/>
+      <geom name="plant_0.accent" type="mesh" mesh="plant_0.accent" material="plant_0.accent" contype="0" conaffinity="0" group="0"/>
+      <geom name="plant_0.collision" type="box" pos="0.02519 -0.00371 0.43919" size="0.20144 0.17996 0.43919" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+    </body>
+    <body name="plant_1" pos="3.261 0.2604 0" quat="0.70711 0 0 0.70711">
       <geom name="plant_1.main" type="mesh" mesh="plant_1.main" material="plant_1.main" contype="0" conaffinity="0" group="0"/>
       <geom name="plant_1.accent" type="mesh" mesh="plant_1.accent" material="plant_1.accent" contype="0" conaffinity="0" group="0"/>
-      <geom name="plant_1.collision" type="box" pos="0 0.01298 0.40005" size="0.15113 0.16411 0.40005" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+      <geom name="plant_1.collision" type="box" pos="-0.0107 0.01421 0.41215" size="0.1697 0.17321 0.41215" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
     </body>
-    <body name="plant_2" pos="4.0705 3.0783 0" quat="-0.70711 0 0 0.70711">
-      <geom name="plant_2.main" type="mesh" mesh="plant_2.main" material="plant_2.main" contype="0" conaffinity="0" group="0"/>
-      <geom name="plant_2.accent" type="mesh" mesh="plant_2.accent" material="plant_2.accent" contype="0" conaffinity="0" group="0"/>
-      <geom name="plant_2.collision" type="box" pos="0.01522 -0.01381 0.4143" size="0.17647 0.17668 0.4143" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-    </body>
-    <body name="fruit_bowl_0" pos="7.4943 1.7891 0.446" quat="0 0 0 1">
+    <body name="fruit_bowl_0" pos="1.6442 2.2434 0.419" quat="-0.70711 0 0 0.70711">
       <geom name="fruit_bowl_0.main" type="mesh" mesh="fruit_bowl_0.main" material="fruit_bowl_0.main" contype="0" conaffinity="0" group="0"/>
       <geom name="fruit_bowl_0.accent" type="mesh" mesh="fruit_bowl_0.accent" material="fruit_bowl_0.accent" contype="0" conaffinity="0" group="0"/>
-      <geom name="fruit_bowl_0.collision" type="box" pos="0 0 0.07178" size="0.136 0.136 0.07178" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+      <geom name="fruit_bowl_0.collision" type="box" pos="0 0 0.0737" size="0.1315 0.1315 0.0737" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
     </body>
-    <body name="cup_0" pos="7.9743 1.8626 0.446" quat="0 0 0 1">
+    <body name="cup_0" pos="1.6125 2.7545 0.419" quat="1 0 0 0">
       <geom name="cup_0.main" type="mesh" mesh="cup_0.main" material="cup_0.main" contype="0" conaffinity="0" group="0"/>
       <geom name="cup_0.accent" type="mesh" mesh="cup_0.accent" material="cup_0.accent" contype="0" conaffinity="0" group="0"/>
-      <geom name="cup_0.collision" type="box" pos="0.011 0 0.0515" size="0.0465 0.03461 0.0515" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+      <geom name="cup_0.collision" type="box" pos="0.011 0 0.0495" size="0.046 0.03412 0.0495" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
     </body>
-    <body name="laptop_0" pos="7.8341 1.6981 0.446" quat="1 0 0 0">
-      <geom name="laptop_0.main" type="mesh" mesh="laptop_0.main" material="laptop_0.main" contype="0" conaffinity="0" group="0"/>
-      <geom name="laptop_0.accent" type="mesh" mesh="laptop_0.accent" material="laptop_0.accent" contype="0" conaffinity="0" group="0"/>
-      <geom name="laptop_0.collision" type="box" pos="0 0.0071 0.11751" size="0.1725 0.1134 0.11751" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-    </body>
-    <body name="coat_rack_0" pos="0.2708 4.8292 0" quat="-0.70711 0 0 0.70711">
-      <geom name="coat_rack_0.main" type="mesh" mesh="coat_rack_0.main" material="coat_rack_0.main" contype="0" conaffinity="0" group="0"/>
-      <geom name="coat_rack_0.accent" type="mesh" mesh="coat_rack_0.accent" material="coat_rack_0.accent" contype="0" conaffinity="0" group="0"/>
-      <geom name="coat_rack_0.collision" type="box" pos="0 0 0.899" size="0.1908 0.1908 0.899" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-    </body>
-    <body name="plant_3" pos="10.734 4.8054 0" quat="0 0 0 1">
-      <geom name="plant_3.main" type="mesh" mesh="plant_3.main" material="plant_3.main" contype="0" conaffinity="0" group="0"/>
-      <geom name="plant_3.accent" type="mesh" mesh="plant_3.accent" material="plant_3.accent" contype="0" conaffinity="0" group="0"/>
-      <geom name="plant_3.collision" type="box" pos="0.00543 0.0079 0.40284" size="0.18056 0.22254 0.40284" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-    </body>
-    <body name="mirror_0" pos="10.905 4.1841 1.15" quat="0.70711 0 0 0.70711">
-      <geom name="mirror_0.main" type="mesh" mesh="mirror_0.main" material="mirror_0.main" contype="0" conaffinity="0" group="0"/>
-      <geom name="mirror_0.accent" type="mesh" mesh="mirror_0.accent" material="mirror_0.accent" contype="0" conaffinity="0" group="0"/>
-      <geom name="mirror_0.collision" type="box" pos="0 0 0.3865" size="0.258 0.015 0.3865" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-    </body>
-    <body name="dining_table_0" pos="2.442 6.5576 0" quat="0 0 0 1">
-      <geom name="dining_table_0.main" type="mesh" mesh="dining_table_0.main" material="dining_table_0.main" contype="0" conaffinity="0" group="0"/>
-      <geom name="dining_table_0.accent" type="mesh" mesh="dining_table_0.accent" material="dining_table_0.accent" contype="0" conaffinity="0" group="0"/>
-      <geom name="dining_table_0.collision" type="box" pos="0 0 0.3885" size="0.8135 0.4695 0.3885" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-    </body>
-    <body name="chair_0" pos="1.3575 6.2427 0" quat="-0.70711 0 0 0.70711">
-      <geom name="chair_0.main" type="mesh" mesh="chair_0.main" material="chair_0.main" contype="0" conaffinity="0" group="0"/>
-      <geom name="chair_0.accent" type="mesh" mesh="chair_0.accent" material="chair_0.accent" contype="0" conaffinity="0" group="0"/>
-      <geom name="chair_0.collision" type="box" pos="0 0 0.4425" size="0.2245 0.231 0.4425" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-    </body>
-    <body name="chair_1" pos="2.1392 7.3056 0" quat="0 0 0 1">
-      <geom name="chair_1.main" type="mesh" mesh="chair_1.main" material="chair_1.main" contype="0" conaffinity="0" group="0"/>
-      <geom name="chair_1.accent" type="mesh" mesh="chair_1.accent" material="chair_1.accent" contype="0" conaffinity="0" group="0"/>
-      <geom name="chair_1.collision" type="box" pos="0 0 0.4355" size="0.2325 0.2385 0.4355" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-    </body>
-    <body name="chair_2" pos="2.6699 7.3021 0" quat="0 0 0 1">
-      <geom name="chair_2.main" type="mesh" mesh="chair_2.main" material="chair_2.main" contype="0" conaffinity="0" group="0"/>
-      <geom name="chair_2.accent" type="mesh" mesh="chair_2.accent" material="chair_2.accent" contype="0" conaffinity="0" group="0"/>
-      <geom name="chair_2.collision" type="box" pos="0 0 0.4465" size="0.2305 0.235 0.4465" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-    </body>
-    <body name="cup_1" pos="2.8712 6.3875 0.777" quat="1 0 0 0">
-      <geom name="cup_1.main" type="mesh" mesh="cup_1.main" material="cup_1.main" contype="0" conaffinity="0" group="0"/>
-      <geom name="cup_1.accent" type="mesh" mesh="cup_1.accent" material="cup_1.accent" contype="0" conaffinity="0" group="0"/>
-      <geom name="cup_1.collision" type="box" pos="0.011 0 0.0505" size="0.0445 0.03266 0.0505" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-    </body>
-    <body name="bathtub_0" pos="5.3008 7.224 0" quat="0 0 0 1">
+    <body name="bathtub_0" pos="0.4705 5.8765 0" quat="-0.70711 0 0 0.70711">
       <geom name="bathtub_0.main" type="mesh" mesh="bathtub_0.main" material="bathtub_0.main" contype="0" conaffinity="0" group="0"/>
       <geom name="bathtub_0.accent" type="mesh" mesh="bathtub_0.accent" material="bathtub_0.accent" contype="0" conaffinity="0" group="0"/>
-      <geom name="bathtub_0.collision" type="box" pos="0 0 0.3805" size="0.774 0.396 0.3805" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+      <geom name="bathtub_0.collision" type="box" pos="0 0 0.3875" size="0.7725 0.3905 0.3875" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
     </body>
-    <body name="toilet_0" pos="5.9795 6.3177 0" quat="0.70711 0 0 0.70711">
+    <body name="toilet_0" pos="1.1047 5.439 0" quat="1 0 0 0">
       <geom name="toilet_0.main" type="mesh" mesh="toilet_0.main" material="toilet_0.main" contype="0" conaffinity="0" group="0"/>
       <geom name="toilet_0.accent" type="mesh" mesh="toilet_0.accent" material="toilet_0.accent" contype="0" conaffinity="0" group="0"/>
-      <geom name="toilet_0.collision" type="box" pos="0 -0.01 0.3975" size="0.1955 0.3305 0.3975" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+      <geom name="toilet_0.collision" type="box" pos="0 -0.01 0.3925" size="0.1995 0.349 0.3925" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
     </body>
-    <body name="bathroom_sink_0" pos="6.091 5.7243 0" quat="0.70711 0 0 0.70711">
+    <body name="bathroom_sink_0" pos="1.5505 6.579 0" quat="0 0 0 1">
       <geom name="bathroom_sink_0.main" type="mesh" mesh="bathroom_sink_0.main" material="bathroom_sink_0.main" contype="0" conaffinity="0" group="0"/>
       <geom name="bathroom_sink_0.accent" type="mesh" mesh="bathroom_sink_0.accent" material="bathroom_sink_0.accent" contype="0" conaffinity="0" group="0"/>
-      <geom name="bathroom_sink_0.collision" type="box" pos="0 0.005 0.516" size="0.2815 0.234 0.516" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+      <geom name="bathroom_sink_0.collision" type="box" pos="0 0.005 0.5145" size="0.3245 0.246 0.5145" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
     </body>
-    <body name="mirror_1" pos="6.305 5.7243 1.2" quat="0.70711 0 0 0.70711">
-      <geom name="mirror_1.main" type="mesh" mesh="mirror_1.main" material="mirror_1.main" contype="0" conaffinity="0" group="0"/>
-      <geom name="mirror_1.accent" type="mesh" mesh="mirror_1.accent" material="mirror_1.accent" contype="0" conaffinity="0" group="0"/>
-      <geom name="mirror_1.collision" type="box" pos="0 0 0.378" size="0.326 0.015 0.378" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+    <body name="mirror_0" pos="1.5505 6.805 1.2" quat="0 0 0 1">
+      <geom name="mirror_0.main" type="mesh" mesh="mirror_0.main" material="mirror_0.main" contype="0" conaffinity="0" group="0"/>
+      <geom name="mirror_0.accent" type="mesh" mesh="mirror_0.accent" material="mirror_0.accent" contype="0" conaffinity="0" group="0"/>
+      <geom name="mirror_0.collision" type="box" pos="0 0 0.3915" size="0.259 0.015 0.3915" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
     </body>
-    <body name="fridge_0" pos="9.2742 7.2845 0" quat="0 0 0 1">
+    <body name="washing_machine_0" pos="1.7649 5.3825 0" quat="1 0 0 0">
+      <geom name="washing_machine_0.main" type="mesh" mesh="washing_machine_0.main" material="washing_machine_0.main" contype="0" conaffinity="0" group="0"/>
+      <geom name="washing_machine_0.accent" type="mesh" mesh="washing_machine_0.accent" material="washing_machine_0.accent" contype="0" conaffinity="0" group="0"/>
+      <geom name="washing_machine_0.collision" type="box" pos="0 0.01 0.4245" size="0.3 0.3125 0.4245" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+    </body>
+    <body name="fridge_0" pos="6.6785 1.2023 0" quat="0.70711 0 0 0.70711">
       <geom name="fridge_0.main" type="mesh" mesh="fridge_0.main" material="fridge_0.main" contype="0" conaffinity="0" group="0"/>
       <geom name="fridge_0.accent" type="mesh" mesh="fridge_0.accent" material="fridge_0.accent" contype="0" conaffinity="0" group="0"/>
-      <geom name="fridge_0.collision" type="box" pos="0 0.02 0.941" size="0.3335 0.3555 0.941" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+      <geom name="fridge_0.collision" type="box" pos="0 0.02 0.8915" size="0.36 0.3615 0.8915" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
     </body>
-    <body name="stove_0" pos="10.611 6.5388 0" quat="0.70711 0 0 0.70711">
+    <body name="stove_0" pos="6.0812 0.3895 0" quat="1 0 0 0">
       <geom name="stove_0.main" type="mesh" mesh="stove_0.main" material="stove_0.main" contype="0" conaffinity="0" group="0"/>
       <geom name="stove_0.accent" type="mesh" mesh="stove_0.accent" material="stove_0.accent" contype="0" conaffinity="0" group="0"/>
-      <geom name="stove_0.collision" type="box" pos="0 0.015 0.4605" size="0.3 0.324 0.4605" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+      <geom name="stove_0.collision" type="box" pos="0 0.015 0.464" size="0.3 0.3245 0.464" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
     </body>
-    <body name="sink_0" pos="6.7865 6.716 0" quat="-0.70711 0 0 0.70711">
+    <body name="sink_0" pos="5.367 2.465 0" quat="0 0 0 1">
       <geom name="sink_0.main" type="mesh" mesh="sink_0.main" material="sink_0.main" contype="0" conaffinity="0" group="0"/>
       <geom name="sink_0.accent" type="mesh" mesh="sink_0.accent" material="sink_0.accent" contype="0" conaffinity="0" group="0"/>
-      <geom name="sink_0.collision" type="box" pos="0 0.01 0.609" size="0.461 0.3165 0.609" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+      <geom name="sink_0.collision" type="box" pos="0 0.01 0.6095" size="0.4015 0.315 0.6095" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
     </body>
-    <body name="kitchen_cabinet_0" pos="7.731 7.3125 0" quat="0 0 0 1">
+    <body name="kitchen_cabinet_0" pos="5.1315 0.3875 0" quat="1 0 0 0">
       <geom name="kitchen_cabinet_0.main" type="mesh" mesh="kitchen_cabinet_0.main" material="kitchen_cabinet_0.main" contype="0" conaffinity="0" group="0"/>
       <geom name="kitchen_cabinet_0.accent" type="mesh" mesh="kitchen_cabinet_0.accent" material="kitchen_cabinet_0.accent" contype="0" conaffinity="0" group="0"/>
-      <geom name="kitchen_cabinet_0.collision" type="box" pos="0 0.01 0.4575" size="0.565 0.3175 0.4575" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+      <geom name="kitchen_cabinet_0.collision" type="box" pos="0 0.01 0.4545" size="0.4065 0.3175 0.4545" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
     </body>
-    <body name="kitchen_cabinet_1" pos="10.4321 7.3175 0" quat="0 0 0 1">
+    <body name="kitchen_cabinet_1" pos="6.5336 2.4605 0" quat="0 0 0 1">
       <geom name="kitchen_cabinet_1.main" type="mesh" mesh="kitchen_cabinet_1.main" material="kitchen_cabinet_1.main" contype="0" conaffinity="0" group="0"/>
       <geom name="kitchen_cabinet_1.accent" type="mesh" mesh="kitchen_cabinet_1.accent" material="kitchen_cabinet_1.accent" contype="0" conaffinity="0" group="0"/>
-      <geom name="kitchen_cabinet_1.collision" type="box" pos="0 0.01 0.4525" size="0.428 0.3125 0.4525" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+      <geom name="kitchen_cabinet_1.collision" type="box" pos="0 0.01 0.454" size="0.4055 0.3195 0.454" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
     </body>
-    <body name="kitchen_cabinet_2" pos="6.783 5.7142 0" quat="-0.70711 0 0 0.70711">
-      <geom name="kitchen_cabinet_2.main" type="mesh" mesh="kitchen_cabinet_2.main" material="kitchen_cabinet_2.main" contype="0" conaffinity="0" group="0"/>
-      <geom name="kitchen_cabinet_2.accent" type="mesh" mesh="kitchen_cabinet_2.accent" material="kitchen_cabinet_2.accent" contype="0" conaffinity="0" group="0"/>
-      <geom name="kitchen_cabinet_2.collision" type="box" pos="0 0.01 0.456" size="0.4835 0.313 0.456" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-    </body>
-    <body name="microwave_0" pos="6.7376 5.8931 0.912" quat="-0.70711 0 0 0.70711">
+    <body name="microwave_0" pos="5.0673 0.4747 0.909" quat="1 0 0 0">
       <geom name="microwave_0.main" type="mesh" mesh="microwave_0.main" material="microwave_0.main" contype="0" conaffinity="0" group="0"/>
       <geom name="microwave_0.accent" type="mesh" mesh="microwave_0.accent" material="microwave_0.accent" contype="0" conaffinity="0" group="0"/>
-      <geom name="microwave_0.collision" type="box" pos="0 0 0.1435" size="0.242 0.1785 0.1435" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+      <geom name="microwave_0.collision" type="box" pos="0 0 0.1355" size="0.2405 0.185 0.1355" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
     </body>
-    <body name="kettle_0" pos="10.3842 7.1852 0.905" quat="1 0 0 0">
+    <body name="kettle_0" pos="6.0971 0.3562 0.9288" quat="-0.70711 0 0 0.70711">
       <geom name="kettle_0.main" type="mesh" mesh="kettle_0.main" material="kettle_0.main" contype="0" conaffinity="0" group="0"/>
       <geom name="kettle_0.accent" type="mesh" mesh="kettle_0.accent" material="kettle_0.accent" contype="0" conaffinity="0" group="0"/>
-      <geom name="kettle_0.collision" type="box" pos="-0.00794 0 0.1225" size="0.09456 0.08415 0.1225" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+      <geom name="kettle_0.collision" type="box" pos="-0.008 0 0.1255" size="0.092 0.0816 0.1255" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
     </body>
-    <camera name="room_0.view" pos="0.485 2.885 1" xyaxes="-0.78801 -0.61566 0 0 0 1" fovy="60"/>
-    <camera name="room_1.view" pos="4.285 0.485 1" xyaxes="0.29237 -0.9563 0 0 0 1" fovy="60"/>
-    <camera name="room_2.view" pos="0.485 3.835 1" xyaxes="0.10453 -0.99452 0 0 0 1" fovy="60"/>
-    <camera name="room_3.view" pos="0.485 5.585 1" xyaxes="0.54464 -0.83867 0 0 0 1" fovy="60"/>
-    <camera name="room_4.view" pos="4.485 5.585 1" xyaxes="0.42262 -0.90631 0 0 0 1" fovy="60"/>
-    <camera name="room_5.view" pos="10.485 5.585 1" xyaxes="0.51504 0.85717 0 0 0 1" fovy="60"/>
+    <body name="cup_1" pos="5.2969 0.1921 0.909" quat="0.70711 0 0 0.70711">
+      <geom name="cup_1.main" type="mesh" mesh="cup_1.main" material="cup_1.main" contype="0" conaffinity="0" group="0"/>
+      <geom name="cup_1.accent" type="mesh" mesh="cup_1.accent" material="cup_1.accent" contype="0" conaffinity="0" group="0"/>
+      <geom name="cup_1.collision" type="box" pos="0.011 0 0.0515" size="0.0475 0.03558 0.0515" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+    </body>
+    <body name="cup_2" pos="5.3862 0.2036 0.909" quat="0.70711 0 0 0.70711">
+      <geom name="cup_2.main" type="mesh" mesh="cup_2.main" material="cup_2.main" contype="0" conaffinity="0" group="0"/>
+      <geom name="cup_2.accent" type="mesh" mesh="cup_2.accent" material="cup_2.accent" contype="0" conaffinity="0" group="0"/>
+      <geom name="cup_2.collision" type="box" pos="0.011 0 0.051" size="0.045 0.03315 0.051" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+    </body>
+    <body name="plant_2" pos="3.757 0.236 0" quat="1 0 0 0">
+      <geom name="plant_2.main" type="mesh" mesh="plant_2.main" material="plant_2.main" contype="0" conaffinity="0" group="0"/>
+      <geom name="plant_2.accent" type="mesh" mesh="plant_2.accent" material="plant_2.accent" contype="0" conaffinity="0" group="0"/>
+      <geom name="plant_2.collision" type="box" pos="-0.01049 0.01394 0.41155" size="0.16649 0.16994 0.41155" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+    </body>
+    <body name="bed_0" pos="5.9755 4.1674 0" quat="0.70711 0 0 0.70711">
+      <geom name="bed_0.main" type="mesh" mesh="bed_0.main" material="bed_0.main" contype="0" conaffinity="0" group="0"/>
+      <geom name="bed_0.accent" type="mesh" mesh="bed_0.accent" material="bed_0.accent" contype="0" conaffinity="0" group="0"/>
+      <geom name="bed_0.collision" type="box" pos="0 0 0.48" size="0.898 1.0445 0.48" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+    </body>
+    <body name="nightstand_0" pos="6.7995 5.3354 0" quat="0.70711 0 0 0.70711">
+      <geom name="nightstand_0.main" type="mesh" mesh="nightstand_0.main" material="nightstand_0.main" contype="0" conaffinity="0" group="0"/>
+      <geom name="nightstand_0.accent" type="mesh" mesh="nightstand_0.accent" material="nightstand_0.accent" contype="0" conaffinity="0" group="0"/>
+      <geom name="nightstand_0.collision" type="box" pos="0 0.01 0.2945" size="0.22 0.2305 0.2945" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+    </body>
+    <body name="wardrobe_0" pos="6.1333 6.5275 0" quat="0 0 0 1">
+      <geom name="wardrobe_0.main" type="mesh" mesh="wardrobe_0.main" material="wardrobe_0.main" contype="0" conaffinity="0" group="0"/>
+      <geom name="wardrobe_0.accent" type="mesh" mesh="wardrobe_0.accent" material="wardrobe_0.accent" contype="0" conaffinity="0" group="0"/>
+      <geom name="wardrobe_0.collision" type="box" pos="0 0.0125 0.9855" size="0.74 0.305 0.9855" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+    </body>
+    <body name="table_lamp_0" pos="6.7497 5.348 0.589" quat="0 0 0 1">
+      <geom name="table_lamp_0.main" type="mesh" mesh="table_lamp_0.main" material="table_lamp_0.main" contype="0" conaffinity="0" group="0"/>
+      <geom name="table_lamp_0.accent" type="mesh" mesh="table_lamp_0.accent" material="table_lamp_0.accent" contype="0" conaffinity="0" group="0"/>
+      <geom name="table_lamp_0.collision" type="box" pos="0 0 0.245" size="0.1405 0.1405 0.245" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
+    </body>
+    <camera name="room_0.view" pos="3.085 4.485 1" xyaxes="-0.80902 0.58779 0 0 0 1" fovy="60"/>
+    <camera name="room_1.view" pos="3.085 5.485 1" xyaxes="0.27564 0.96126 0 0 0 1" fovy="60"/>
+    <camera name="room_2.view" pos="3.985 2.285 1" xyaxes="-0.682 -0.73135 0 0 0 1" fovy="60"/>
+    <camera name="room_3.view" pos="3.985 3.335 1" xyaxes="0.64279 -0.76604 0 0 0 1" fovy="60"/>
   </worldbody>
 </mujoco>

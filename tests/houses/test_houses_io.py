@@ -1,0 +1,217 @@
+"""Determinism, saving, the loader/validator's errors, shipped houses, cache, CLI, dm_control."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+
+from mjembodied import houses
+
+
+def _tree(folder: Path) -> dict:
+    return {p.relative_to(folder).as_posix(): p.read_bytes()
+            for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def test_byte_identical_for_same_seed_and_options(tmp_path):
+    a = houses.generate(5, n_rooms=4).save(tmp_path / "a")
+    b = houses.generate(5, n_rooms=4).save(tmp_path / "b")
+    ta, tb = _tree(a), _tree(b)
+    assert ta.keys() == tb.keys() and all(ta[k] == tb[k] for k in ta)
+    assert any(k.startswith("meshes/") for k in ta) and any(k.startswith("textures/") for k in ta)
+    c = houses.generate(6, n_rooms=4).files()
+    assert c["house.json"] != ta["house.json"]
+    d = houses.generate(5, n_rooms=4, object_texture_size=32).files()
+    assert d["house.xml"] == ta["house.xml"] or d["house.json"] != ta["house.json"]
+    assert any(d[k] != ta[k] for k in d if k.startswith("textures/"))
+
+
+def test_save_replaces_house_but_not_other_folders(tmp_path):
+    h = houses.generate(7, n_rooms=3)
+    out = h.save(tmp_path / "h")
+    (out / "stale.txt").write_text("x")
+    h.save(out)
+    assert not (out / "stale.txt").exists()
+    other = tmp_path / "user_data"
+    other.mkdir()
+    (other / "keep.txt").write_text("mine")
+    with pytest.raises(ValueError, match="not a house folder"):
+        h.save(other)
+    assert (other / "keep.txt").read_text() == "mine"
+
+
+def test_plain_mujoco_in_fresh_process(tmp_path):
+    out = houses.generate(8, n_rooms=3).save(tmp_path / "h")
+    code = ("import mujoco,sys; m=mujoco.MjModel.from_xml_path(sys.argv[1]); "
+            "print(m.ngeom, m.ntex, m.nmesh)")
+    res = subprocess.run([sys.executable, "-c", code, str(out / "house.xml")], capture_output=True,
+                         text=True, check=True)
+    ngeom, ntex, nmesh = map(int, res.stdout.split())
+    assert ngeom > 20 and ntex == nmesh
+
+
+@pytest.fixture
+def house_dir(tmp_path):
+    return houses.generate(9, n_rooms=3).save(tmp_path / "house")
+
+
+def _edit_json(folder, fn):
+    meta = json.loads((folder / "house.json").read_text())
+    fn(meta)
+    (folder / "house.json").write_text(json.dumps(meta))
+
+
+def test_validate_accepts_generated(house_dir):
+    info = houses.validate(house_dir)
+    assert info.objects and info.model().ngeom > 0
+
+
+def test_unknown_category_is_named_with_suggestion(house_dir):
+    _edit_json(house_dir, lambda m: m["objects"][0].update(category="sofaa"))
+    with pytest.raises(ValueError, match=r"unknown object category 'sofaa'.*sofa"):
+        houses.validate(house_dir)
+
+
+def test_unknown_color(house_dir):
+    _edit_json(house_dir, lambda m: m["objects"][0].update(color="bleu"))
+    with pytest.raises(ValueError, match=r"unknown colour 'bleu'.*blue"):
+        houses.validate(house_dir)
+
+
+def test_missing_texture_file(house_dir):
+    victim = sorted((house_dir / "textures").glob("*.png"))[3]
+    victim.unlink()
+    with pytest.raises(ValueError, match=rf"missing texture file 'textures/{victim.name}'"):
+        houses.validate(house_dir)
+
+
+def test_missing_mesh_file(house_dir):
+    victim = sorted((house_dir / "meshes").glob("*.obj"))[0]
+    victim.unlink()
+    with pytest.raises(ValueError, match=rf"missing mesh file 'meshes/{victim.name}'"):
+        houses.validate(house_dir)
+
+
+@pytest.mark.parametrize("bad", ["../outside.png", "/etc/hostname", "textures/../../x.png"])
+def test_path_outside_folder_is_refused(house_dir, bad, tmp_path):
+    (tmp_path / "outside.png").write_bytes((sorted((house_dir / "textures").glob("*.png"))[0]).read_bytes())
+    xml = (house_dir / "house.xml").read_text()
+    first = xml.index('file="textures/')
+    end = xml.index('"', first + 6)
+    (house_dir / "house.xml").write_text(xml[:first] + f'file="{bad}' + xml[end:])
+    with pytest.raises(ValueError, match="points outside the house folder"):
+        houses.validate(house_dir)
+
+
+def test_json_names_missing_geom_and_texture(house_dir):
+    _edit_json(house_dir, lambda m: m["objects"][0]["textures"].append(m["objects"][0]["id"] + ".extra"))
+    with pytest.raises(ValueError, match="does not define"):
+        houses.validate(house_dir)
+
+
+def test_unrecorded_object_geoms_are_reported(house_dir):
+    _edit_json(house_dir, lambda m: m["objects"].pop(0))
+    with pytest.raises(ValueError, match="belongs to no object"):
+        houses.validate(house_dir)
+
+
+def test_missing_files_and_bad_names(tmp_path):
+    with pytest.raises(ValueError, match="does not exist"):
+        houses.validate(tmp_path / "nope")
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(ValueError, match="house.xml is missing"):
+        houses.validate(tmp_path / "empty")
+    with pytest.raises(ValueError, match="did you mean"):
+        houses.path(houses.shipped()[0] + "x")
+    with pytest.raises(ValueError, match=r"unknown house option 'n_room'.*n_rooms"):
+        houses.generate(1, n_room=3)
+    with pytest.raises(ValueError, match="n_rooms must be"):
+        houses.generate(1, n_rooms=9)
+    with pytest.raises(ValueError, match="seed must be a non-negative int"):
+        houses.generate(-1)
+
+
+def test_shipped_houses_validate_and_fit_budget():
+    names = houses.shipped()
+    assert len(names) >= 2
+    total = 0
+    for n in names:
+        info = houses.load(n)
+        seed = info.meta["seed"]
+        assert seed in houses.EVAL_SEEDS and n == f"eval_{seed}"
+        total += sum(p.stat().st_size for p in info.dir.rglob("*") if p.is_file())
+        assert info.model().ngeom > 0
+    assert total <= 10e6, f"shipped houses take {total / 1e6:.1f} MB"
+
+
+def test_shipped_house_matches_generator():
+    info = houses.load(houses.shipped()[0])
+    meta = info.meta
+    opts = {k: v for k, v in meta["options"].items()}
+    files = houses.generate(meta["seed"], **opts).files()
+    assert files["house.json"] == (info.dir / "house.json").read_bytes()
+    assert files["house.xml"] == (info.dir / "house.xml").read_bytes()
+
+
+def test_cache_generates_once(tmp_path, monkeypatch):
+    monkeypatch.setenv("MJEMBODIED_CACHE", str(tmp_path / "cache"))
+    p1 = houses.path(11, n_rooms=3)
+    assert p1.parent == tmp_path / "cache" / "houses" and p1.name.startswith("11-")
+    stamp = (p1 / "house.json").stat().st_mtime_ns
+    p2 = houses.path(11, n_rooms=3)
+    assert p2 == p1 and (p1 / "house.json").stat().st_mtime_ns == stamp
+    assert houses.path(11, n_rooms=4) != p1
+    assert not [p for p in p1.parent.iterdir() if p.name.startswith(".")]
+
+
+def test_cli_build_and_show(tmp_path):
+    from mjembodied.cli import main
+    out = tmp_path / "h"
+    assert main(["house", "build", "--seed", "12", "--n-rooms", "3", "--out", str(out)]) == 0
+    res = json.loads((out / "build.json").read_text())
+    assert res["seed"] == 12 and res["objects"] > 5 and len(res["rooms"]) == 3
+    houses.validate(out)
+    png = tmp_path / "show.png"
+    assert main(["house", "show", str(out), "--out", str(png)]) == 0
+    from PIL import Image
+    img = np.asarray(Image.open(png).convert("RGB"))
+    assert img.shape[0] > 400 and img.shape[1] > 800 and img.std() > 20
+    assert json.loads(png.with_suffix(".json").read_text())["rooms"] == res["rooms"]
+
+
+def test_dm_control_arena_with_colliding_robot(house_dir):
+    """A free body attached through dm_control rests on the floor and is stopped by a wall."""
+    from dm_control import mjcf
+    meta = houses.validate(house_dir).meta
+    arena = mjcf.from_path(str(house_dir / "house.xml"))
+    bot = mjcf.RootElement(model="bot")
+    body = bot.worldbody.add("body", name="base")
+    body.add("geom", type="cylinder", size=[0.25, 0.15], mass=20)
+    frame = arena.attach(bot)
+    frame.add("freejoint")
+    door = meta["doors"][0]
+    room = next(r for r in meta["rooms"] if r["id"] == door["rooms"][0])
+    (x0, y0), _, (x1, y1), _ = room["polygon"]
+    # start in the room's free camera spot, push toward the nearest outer wall of the room
+    cam = next(c for c in meta["cameras"] if c["room"] == room["id"])
+    start = np.array(cam["pos"][:2])
+    frame.pos = [start[0], start[1], 0.16]
+    physics = mjcf.Physics.from_mjcf_model(arena)
+    for _ in range(300):
+        physics.step()
+    z_rest = physics.named.data.qpos["bot/"][2]
+    assert abs(z_rest - 0.15) < 0.02
+    # slide toward x0 wall at 1 m/s for 3 s: must stop at the wall, not pass through
+    for _ in range(1500):
+        physics.named.data.qvel["bot/"][:3] = [-1.0, 0.0, 0.0]
+        physics.named.data.qvel["bot/"][3:] = 0
+        physics.step()
+    x = physics.named.data.qpos["bot/"][0]
+    assert x >= x0 + 0.06 + 0.25 - 0.03, (x, x0)
