@@ -3,3 +3,22 @@
 from . import render  # noqa: F401  (first: selects the headless GL backend before mujoco loads)
 
 __version__ = "0.1.0"
+
+
+def __getattr__(name):
+    # Lazy: the tasks import dm_control; ``import mjembodied`` stays light.
+    if name in ("load", "ALL_TASKS"):
+        from . import env
+        return getattr(env, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def _register_gym() -> None:
+    try:
+        from .env._gym_ids import register
+    except ImportError:  # gymnasium not installed: the dm_env API still works
+        return
+    register()
+
+
+_register_gym()

@@ -123,6 +123,12 @@ class HouseInfo:
             data = json.loads((folder / "house.json").read_text())
         except json.JSONDecodeError as e:
             raise ValueError(f"{folder / 'house.json'} is not valid JSON: {e}") from e
+        return cls.from_dict(data, folder)
+
+    @classmethod
+    def from_dict(cls, data: dict, folder=None) -> "HouseInfo":
+        """From the ``house.json`` dict (``folder`` only for messages and the name)."""
+        folder = Path(folder) if folder is not None else Path(str(data.get("name", "house")))
         for key in ("rooms", "objects"):
             if key not in data:
                 raise ValueError(f"{folder / 'house.json'} has no {key!r} list")

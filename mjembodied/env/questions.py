@@ -150,10 +150,12 @@ class AnswerPrior:
                 prior.counts[q.text][q.answer] += 1
         return prior
 
-    def normalized_entropy(self, text: str, n_answers: int) -> float:
-        """Entropy of the answers seen for ``text`` divided by log(``n_answers``)."""
+    def normalized_entropy(self, text: str) -> float:
+        """Entropy of the answers seen for ``text`` divided by log(number of distinct answers
+        seen): 1 for a uniform answer, 0 when only one answer ever occurs (or text unseen)."""
         c = self.counts.get(text)
-        if not c or n_answers < 2:
+        n_answers = len(c) if c else 0
+        if n_answers < 2:
             return 0.0
         total = sum(c.values())
         h = -sum(v / total * math.log(v / total) for v in c.values())
@@ -170,15 +172,43 @@ class AnswerPrior:
 
 def balanced_questions(house, prior: AnswerPrior | None, vocab: Vocabulary,
                        min_entropy: float = 0.5, types=QUESTION_TYPES) -> list[Question]:
-    """Questions of ``house`` whose normalised answer entropy in ``prior`` is ≥ ``min_entropy``.
-
-    The normaliser is the number of possible answers of the question's kind (colours for
-    colour questions, room types for location, categories for prepositions), as EQA-v1 does
-    with its answer sets. ``prior=None`` keeps every question (no balancing).
-    """
-    n = {"color": len(vocab.colors), "color_room": len(vocab.colors),
-         "location": len(vocab.rooms), "preposition": len(vocab.categories)}
+    """Questions of ``house`` whose normalised answer entropy in ``prior`` is ≥ ``min_entropy``
+    (see :meth:`AnswerPrior.normalized_entropy`); ``prior=None`` keeps every question."""
     qs = [q for q in generate_questions(house) if q.type in types]
     if prior is None:
         return qs
-    return [q for q in qs if prior.normalized_entropy(q.text, n[q.type]) >= min_entropy]
+    return [q for q in qs if prior.normalized_entropy(q.text) >= min_entropy]
+
+
+def prior_from_seeds(seeds, progress: bool = True) -> AnswerPrior:
+    """Answer prior over generated houses ``seeds`` (semantics only, nothing is saved)."""
+    from tqdm import tqdm
+
+    from .. import houses
+    from .house import HouseInfo
+    infos = (HouseInfo.from_dict(houses.generate(int(s)).meta(), f"seed_{s}")
+             for s in tqdm(list(seeds), desc="houses", disable=not progress))
+    return AnswerPrior.from_houses(infos)
+
+
+def main(argv=None) -> int:
+    """``python -m mjembodied.env.questions --seeds 0:300 --out FILE``: build an answer prior."""
+    import argparse
+    import json
+    from pathlib import Path
+
+    from ..render.scene_io import write_atomic
+    ap = argparse.ArgumentParser(description=main.__doc__)
+    ap.add_argument("--seeds", default="0:300", help="START:STOP training seeds (default 0:300)")
+    ap.add_argument("--out", required=True, help="output JSON file")
+    a = ap.parse_args(argv)
+    start, stop = (int(v) for v in a.seeds.split(":"))
+    prior = prior_from_seeds(range(start, stop))
+    data = dict(prior.to_json(), seeds=[start, stop])
+    write_atomic(Path(a.out), lambda tmp: Path(tmp).write_text(json.dumps(data, indent=0) + "\n"))
+    print(f"{len(prior.counts)} question texts over {prior.n_houses} houses -> {a.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
