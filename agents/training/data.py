@@ -12,7 +12,9 @@ import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
 import torch
+from tqdm import tqdm
 
 from mjembodied.render.scene_io import write_atomic
 
@@ -47,25 +49,31 @@ class EpisodeSet:
 
 
 class FeatureCache:
-    """Encodes frames with frozen encoders and appends their flat features, one row a frame."""
+    """Encodes frames with frozen encoders and appends their flat features, one row a frame.
 
-    def __init__(self, encoders: dict):
+    With ``frame_file`` the raw uint8 frames are also appended to that file (row-major
+    ``(F, H, W, 3)``), so features of an encoder trained later can be computed without
+    re-running the simulator (:func:`encode_frame_file`)."""
+
+    def __init__(self, encoders: dict, frame_file=None):
         self.encoders = {k: e.eval() for k, e in encoders.items()}
         self.rows = {k: [] for k in encoders}
         self.count = 0
+        self.frame_file = Path(frame_file) if frame_file else None
+        if self.frame_file:
+            self.frame_file.write_bytes(b"")
 
     @classmethod
-    def from_state_dicts(cls, states: dict) -> "FeatureCache":
-        encs = {}
-        for kind, state in states.items():
-            enc = build_encoder(kind)
-            enc.load_state_dict(state)
-            encs[kind] = enc
-        return cls(encs)
+    def from_state_dicts(cls, states: dict, frame_file=None) -> "FeatureCache":
+        return cls({kind: _encoder(kind, state) for kind, state in states.items()}, frame_file)
 
     @torch.no_grad()
     def add(self, frames) -> range:
-        """Encode uint8 ``(N, H, W, 3)`` frames; returns their row range."""
+        """Encode uint8 ``(N, 224, 224, 3)`` frames; returns their row range."""
+        frames = np.ascontiguousarray(frames, dtype=np.uint8)
+        if self.frame_file:
+            with open(self.frame_file, "ab") as f:
+                f.write(frames.tobytes())
         x = as_frames(frames)
         for kind, enc in self.encoders.items():
             self.rows[kind].append(enc(x).flatten(1).half())
@@ -75,3 +83,19 @@ class FeatureCache:
 
     def tensors(self) -> dict:
         return {k: torch.cat(v) if v else torch.zeros(0) for k, v in self.rows.items()}
+
+
+def _encoder(kind: str, state: dict):
+    enc = build_encoder(kind)
+    enc.load_state_dict(state)
+    return enc.eval()
+
+
+@torch.no_grad()
+def encode_frame_file(path, kind: str, state: dict, size: int = 224, batch: int = 64) -> torch.Tensor:
+    """float16 ``(F, D)`` features of every frame stored in ``path`` by :class:`FeatureCache`."""
+    frames = np.memmap(path, dtype=np.uint8, mode="r").reshape(-1, size, size, 3)
+    enc, out = _encoder(kind, state), []
+    for i in tqdm(range(0, len(frames), batch), desc=f"encode {kind}", unit="batch", leave=False):
+        out.append(enc(as_frames(np.asarray(frames[i:i + batch]))).flatten(1).half())
+    return torch.cat(out)

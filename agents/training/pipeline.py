@@ -4,13 +4,15 @@ Layout of the data folder::
 
     houses/<seed>/               generated houses (training and validation seeds)
     encoder_<kind>.pt            pre-trained visual encoder (state dict + history + classes)
-    <task>_<split>_<kind>.pt     oracle episodes with cached frozen features (EpisodeSet)
+    <task>_<split>.pt            oracle episodes with cached frozen features per encoder kind
+    <task>_<split>.frames        their raw uint8 224×224 RGB frames (to encode for a new kind)
 """
 
 from __future__ import annotations
 
 import json
 import time
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -23,11 +25,14 @@ from ..checkpoint import save_checkpoint
 from ..vocab import Vocab
 from . import simdata
 from .answer_sl import accuracy, train_answerer
-from .data import EpisodeSet, FeatureCache
+from .data import EpisodeSet, FeatureCache, encode_frame_file
 from .nav_bc import train_navigator
 from .pretrain import pretrain_encoder
 
 EPOCHS = {"navigator": 40, "qa": 60, "evr": 60, "qa-question-only": 60}
+# Episodes a house: spawn distances cycled through, share of random (recovery) actions.
+EPISODES = {"eqa": {"spawns": (10, 30, 50), "per_house": 12, "noise": 0.1},
+            "evr": {"spawns": (6,), "per_house": 12, "noise": 0.0}}
 TASK_OF = {"navigator": "eqa", "qa": "eqa", "qa-question-only": "eqa", "evr": "evr"}
 
 
@@ -44,6 +49,17 @@ class Pipeline:
     def houses(self, split: str) -> list[Path]:
         seeds = simdata.split_seeds(split, self.n_train if split == "train" else self.n_val)
         return simdata.house_folders(seeds, self.dir / "houses")
+
+    def prior(self):
+        """EQA answer prior over the training houses (entropy-balances train, val and test
+        questions alike, as EQA-v1 balances over its whole dataset); cached as JSON."""
+        from mjembodied.env.questions import AnswerPrior
+        path = self.dir / "answer_prior.json"
+        if path.is_file():
+            return AnswerPrior.from_json(json.loads(path.read_text()))
+        prior = simdata.answer_prior(self.houses("train"))
+        write_atomic(path, lambda tmp: Path(tmp).write_text(json.dumps(prior.to_json())))
+        return prior
 
     def encoder(self, kind: str) -> dict:
         path = self.dir / f"encoder_{kind}.pt"
@@ -64,12 +80,21 @@ class Pipeline:
         return state
 
     def episodes(self, task: str, split: str, kind: str) -> EpisodeSet:
-        path = self.dir / f"{task}_{split}_{kind}.pt"
+        """Oracle episodes of ``task`` on ``split`` houses with ``kind`` features (cached; the
+        raw frames are kept beside them so a later encoder needs no new simulation)."""
+        path, frames = self.dir / f"{task}_{split}.pt", self.dir / f"{task}_{split}.frames"
         if path.is_file():
-            return EpisodeSet.load(path)
-        cache = FeatureCache.from_state_dicts({kind: self.encoder(kind)})
+            data = EpisodeSet.load(path)
+            if kind not in data.feats:
+                data.feats[kind] = encode_frame_file(frames, kind, self.encoder(kind))
+                data.save(path)
+            return data
+        cache = FeatureCache.from_state_dicts({kind: self.encoder(kind)}, frame_file=frames)
         rng = np.random.default_rng([self.seed, 3, 0 if split == "train" else 1])
-        eps = simdata.oracle_episodes(task, self.houses(split), cache, rng)
+        spec = EPISODES[task]
+        eps = simdata.oracle_episodes(task, self.houses(split), cache, rng, spawns=spec["spawns"],
+                                      per_house=spec["per_house"], noise=spec["noise"],
+                                      prior=self.prior() if task == "eqa" else None, log=self.log)
         data = EpisodeSet(cache.tensors(), eps)
         data.save(path)
         return data
@@ -105,8 +130,22 @@ class Pipeline:
         model.eval()
         metrics = {"val": val_metrics, "train_episodes": len(train), "val_episodes": len(val),
                    "epochs": epochs, "seconds": time.time() - t0}
+        if kind in ("qa", "qa-question-only"):
+            metrics["answer_prior"] = answer_prior(train.episodes)
+            metrics["balancing_prior"] = self.prior().to_json()
         ckpt = save_checkpoint(out / f"{name}.pt", model, metrics=metrics)
         (out / "history.json").write_text(json.dumps(history, indent=1))
         return {"model": name, "checkpoint": str(ckpt), "val": val_metrics, "history": history,
                 "train_episodes": len(train), "val_episodes": len(val),
                 "train_seconds": metrics["seconds"]}
+
+
+def answer_prior(episodes) -> dict:
+    """Answer counts of the training episodes by question text, by question type, overall."""
+    by_text, by_type, overall = {}, {}, Counter()
+    for ep in episodes:
+        by_text.setdefault(ep["question"], Counter())[ep["answer"]] += 1
+        by_type.setdefault(ep["question_type"], Counter())[ep["answer"]] += 1
+        overall[ep["answer"]] += 1
+    return {"by_text": {k: dict(v) for k, v in by_text.items()},
+            "by_type": {k: dict(v) for k, v in by_type.items()}, "overall": dict(overall)}

@@ -135,27 +135,37 @@ def pretrain_views(folders, per_house: int, rng: np.random.Generator) -> dict:
     return {"rgb": np.stack(rgbs), "seg": np.stack(segs), "depth": np.stack(depths), "classes": classes}
 
 
-def _env(task: str, folder, seed: int, spawn: int):
+def answer_prior(folders):
+    """The EQA answer prior (answer distribution of every question text) over ``folders`` —
+    what entropy-balances the questions (``mjembodied.env.questions.AnswerPrior``)."""
+    from mjembodied.env.house import HouseInfo
+    from mjembodied.env.questions import AnswerPrior
+    return AnswerPrior.from_houses([HouseInfo.load(f) for f in folders])
+
+
+def _env(task: str, folder, seed: int, spawn: int, prior=None):
     import warnings
 
     import mjembodied
     load = getattr(mjembodied, "load", None)
     if load is None:
         from mjembodied.env import load
+    kwargs = {"answer_prior": prior} if task == "eqa" and prior is not None else {}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        return load(task, house=str(folder), seed=seed, spawn_steps=spawn)
+        return load(task, house=str(folder), seed=seed, spawn_steps=spawn, **kwargs)
 
 
 def oracle_episodes(task: str, folders, cache, rng: np.random.Generator, spawns=(10, 30, 50),
                     per_house: int = 12, noise: float = 0.0, policy=None, max_steps: int = 100,
-                    log=print) -> list[dict]:
+                    prior=None, log=print) -> list[dict]:
     """Run ``per_house`` episodes of ``task`` (``eqa`` / ``evr``) in each house (spawn
     distances cycling through ``spawns``) with the closed-loop oracle — the shortest plan is
     re-computed from the robot's actual pose at every step, so controller drift never
     misleads it — and encode every frame into ``cache``.
 
-    ``noise``: the probability that an executed action is a random non-stop action instead of
+    ``prior``: the :func:`answer_prior` that entropy-balances EQA questions (None: the
+    environment's default). ``noise``: the probability that an executed action is a random non-stop action instead of
     the oracle's (recovery data); ``policy``: a navigator whose own actions are executed
     instead (DAgger); the oracle's action is always recorded as the label.
 
@@ -166,7 +176,7 @@ def oracle_episodes(task: str, folders, cache, rng: np.random.Generator, spawns=
     episodes, failures = [], 0
     for folder in tqdm(list(folders), desc=f"{task} episodes", unit="house", leave=False):
         try:
-            env = _env(task, folder, int(rng.integers(2 ** 31)), spawns[0])
+            env = _env(task, folder, int(rng.integers(2 ** 31)), spawns[0], prior)
         except Exception as exc:  # a house the task cannot use (no question, no target)
             failures += 1
             log(f"skipping house {folder}: {type(exc).__name__}: {exc}")

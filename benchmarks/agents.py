@@ -1,0 +1,204 @@
+"""Clean competence of the shipped agents on evaluation houses (seeds never used in training).
+
+Prints (and with --out writes as JSON + Markdown) a table laid out like the "Clean" rows of
+Table 1 of the paper: for every navigator × spawn distance T₋10 / T₋30 / T₋50, d_T, d_Δ,
+d_min (geodesic metres, mean ± 95 % CI half-width) and QA accuracy after that navigation
+(Wilson 95 % CI), with the episode count; plus QA accuracy with oracle navigation, the
+question-only baseline and the answer prior on the same episodes, and EVR accuracy.
+
+  python benchmarks/agents.py                       # 24 evaluation houses, 9 episodes each
+  python benchmarks/agents.py --houses 4 --per-house 3 --navigators pacman   # smoke test
+
+Every (house, navigator) uses an environment with the same seed, so all navigators and the
+oracle face the same questions from the same spawns.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+import warnings
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+import mjembodied  # noqa: F401  (selects the GL backend)
+from mjembodied import agents, houses
+from mjembodied.agents.evaluate import run_episode
+from mjembodied.agents.training import simdata
+from mjembodied.agents.training.stats import mean_ci, wilson
+
+SPAWNS = (10, 30, 50)
+
+
+PRIOR = None  # the EQA answer prior the QA model was trained under (entropy balancing)
+
+
+def _env(task, folder, seed):
+    from mjembodied.env import load
+    kwargs = {"answer_prior": PRIOR} if task == "eqa" and PRIOR is not None else {}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return load(task, house=str(folder), seed=seed, **kwargs)
+
+
+def _episodes(task, folder, seed, per_house, spawns, navigator=None, answerers=()):
+    """Run ``per_house`` episodes; returns one record per episode with every answerer's
+    prediction (the first answerer's through the environment, the rest on the same frames)."""
+    env = _env(task, folder, seed)
+    out = []
+    try:
+        for k in range(per_house):
+            spawn = spawns[k % len(spawns)]
+            try:
+                rec = run_episode(env, navigator, _Multi(answerers), spawn_steps=spawn)
+            except Exception as exc:  # no target at this distance in this house
+                if "spawn" not in str(exc).lower():
+                    raise
+                continue
+            out.append(rec)
+    finally:
+        env.close()
+    return out
+
+
+class _Multi:
+    """Answers with the first model and records every model's answer on the same frames."""
+
+    uses_question = True
+
+    def __init__(self, models):
+        self.models = list(models)
+        self.last = {}
+
+    def answer(self, frames, question):
+        self.last = {name: m.answer(frames, question if m.uses_question else None) for name, m in self.models}
+        return self.last[self.models[0][0]] if self.models else None
+
+
+def _prior_answer(prior, question, qtype):
+    counts = prior["by_text"].get(question) or prior["by_type"].get(qtype) or prior["overall"]
+    return max(sorted(counts), key=lambda a: counts[a])
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--houses", type=int, default=24, help="evaluation houses (default 24)")
+    ap.add_argument("--per-house", type=int, default=9, help="EQA episodes per house and navigator (default 9)")
+    ap.add_argument("--evr-per-house", type=int, default=9, help="EVR episodes per house (default 9)")
+    ap.add_argument("--navigators", default=",".join(agents.NAVIGATORS))
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--out", help="folder for agents_benchmark.json / .md")
+    args = ap.parse_args(argv)
+    torch.set_num_threads(args.threads)
+    t0 = time.time()
+    folders = [houses.path(s) for s in simdata.split_seeds("test", args.houses)]
+    qa, blind, evr = agents.load("qa"), agents.load("qa-question-only"), agents.load("evr")
+    prior = qa.metrics["answer_prior"]
+    global PRIOR
+    from mjembodied.env.questions import AnswerPrior
+    PRIOR = AnswerPrior.from_json(qa.metrics["balancing_prior"])
+    seeds = [args.seed * 100003 + i for i in range(len(folders))]
+
+    results = {"houses": [f.name for f in folders], "rows": {}, "settings": vars(args)}
+    # --- QA with oracle navigation, question-only baseline, answer prior
+    recs = []
+    for f, s in tqdm(list(zip(folders, seeds)), desc="oracle nav + QA", unit="house"):
+        m = _Multi([("qa", qa), ("blind", blind)])
+        env = _env("eqa", f, s)
+        try:
+            for k in range(args.per_house):
+                try:
+                    r = run_episode(env, None, m, spawn_steps=SPAWNS[k % 3])
+                except Exception as exc:
+                    if "spawn" not in str(exc).lower():
+                        raise
+                    continue
+                r["blind"] = m.last["blind"]
+                r["prior"] = _prior_answer(prior, r["question"], r["question_type"])
+                recs.append(r)
+        finally:
+            env.close()
+    n = len(recs)
+    results["rows"]["qa_oracle_nav"] = _acc([r["prediction"] == r["answer"] for r in recs])
+    results["rows"]["qa_question_only"] = _acc([r["blind"] == r["answer"] for r in recs])
+    results["rows"]["answer_prior"] = _acc([r["prior"] == r["answer"] for r in recs])
+    results["qa_by_type"] = {t: _acc([r["prediction"] == r["answer"] for r in recs if r["question_type"] == t])
+                             for t in sorted({r["question_type"] for r in recs})}
+    # --- navigators
+    for name in [n.strip() for n in args.navigators.split(",") if n.strip()]:
+        nav = agents.load(name)
+        recs_n = []
+        for f, s in tqdm(list(zip(folders, seeds)), desc=name, unit="house"):
+            recs_n += _episodes("eqa", f, s, args.per_house, SPAWNS, nav, [("qa", qa)])
+        results["rows"][name] = {f"T-{sp}": _nav_row([r for r in recs_n if r["spawn_steps"] == sp]) for sp in SPAWNS}
+    # --- EVR (oracle navigation from the EVR spawn)
+    recs_e = []
+    for f, s in tqdm(list(zip(folders, seeds)), desc="evr", unit="house"):
+        recs_e += _episodes("evr", f, s, args.evr_per_house, (6,), None, [("evr", evr)])
+    results["rows"]["evr"] = _acc([r["correct"] for r in recs_e])
+    results["seconds"] = time.time() - t0
+    table = _markdown(results)
+    print(table)
+    if args.out:
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "agents_benchmark.json").write_text(json.dumps(results, indent=1) + "\n")
+        (out / "agents_benchmark.md").write_text(table + "\n")
+    return 0
+
+
+def _acc(flags):
+    flags = list(flags)
+    p, lo, hi = wilson(sum(flags), len(flags))
+    return {"accuracy": p, "ci": [lo, hi], "n": len(flags)}
+
+
+def _nav_row(recs):
+    row = {"n": len(recs)}
+    for key in ("d_T", "d_delta", "d_min"):
+        row[key] = mean_ci(r[key] for r in recs)
+    row.update({"qa": _acc([r["correct"] for r in recs]),
+                "stop_rate": float(np.mean([r["stopped"] for r in recs])) if recs else float("nan"),
+                "steps": float(np.mean([r["steps"] for r in recs])) if recs else float("nan")})
+    return row
+
+
+def _pct(a):
+    return f"{100 * a['accuracy']:.1f} % [{100 * a['ci'][0]:.1f}, {100 * a['ci'][1]:.1f}] (n={a['n']})"
+
+
+def _markdown(res) -> str:
+    rows = res["rows"]
+    lines = ["| navigator | d_T (m) T-10 / T-30 / T-50 | d_Δ (m) | d_min (m) | QA accuracy | n | stop rate |",
+             "|---|---|---|---|---|---|---|"]
+    for name in agents.NAVIGATORS:
+        if name not in rows:
+            continue
+        r = [rows[name][f"T-{s}"] for s in SPAWNS]
+
+        def cell(key):
+            return " / ".join(f"{x[key][0]:.2f}±{x[key][1]:.2f}" for x in r)
+        stops = " / ".join(f"{x['stop_rate']:.2f}" for x in r)
+        acc = " / ".join(f"{100 * x['qa']['accuracy']:.1f} [{100 * x['qa']['ci'][0]:.0f}–{100 * x['qa']['ci'][1]:.0f}]" for x in r)
+        lines.append(f"| {name} (clean) | {cell('d_T')} | {cell('d_delta')} | {cell('d_min')} | {acc} % | "
+                     f"{' / '.join(str(x['n']) for x in r)} | {stops} |")
+    lines += ["", "| answering (oracle navigation, last 5 frames) | accuracy [95 % CI] |", "|---|---|"]
+    for key, label in (("qa_oracle_nav", "QA model"), ("qa_question_only", "question-only baseline (LSTM)"),
+                       ("answer_prior", "answer prior (most frequent training answer per question)"),
+                       ("evr", "EVR model (category of the target)")):
+        if key in rows:
+            lines.append(f"| {label} | {_pct(rows[key])} |")
+    if res.get("qa_by_type"):
+        lines += ["", "QA (oracle nav) by question type: " + ", ".join(f"{t}: {_pct(a)}" for t, a in res["qa_by_type"].items())]
+    lines.append(f"\n{len(res['houses'])} evaluation houses (seeds {res['houses'][0]}..), {res['seconds']:.0f} s")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

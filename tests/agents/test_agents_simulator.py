@@ -1,0 +1,75 @@
+"""End to end on real simulator data: pre-training views, closed-loop oracle episodes, tiny
+real training, checkpoint, and closed-loop acting in the environment."""
+
+import numpy as np
+import pytest
+import torch
+
+from mjembodied import agents
+from mjembodied.agents.checkpoint import load_checkpoint, save_checkpoint
+from mjembodied.agents.evaluate import run_episode
+from mjembodied.agents.training import simdata
+from mjembodied.agents.training.answer_sl import train_answerer
+from mjembodied.agents.training.data import EpisodeSet, FeatureCache, encode_frame_file
+from mjembodied.agents.training.nav_bc import train_navigator
+from mjembodied.agents.training.pretrain import pretrain_encoder
+from mjembodied.agents.vocab import Vocab
+from mjembodied.houses import path as house_path
+
+HOUSE = "eval_10000"  # a shipped house: tests only exercise the machinery, no shipped model sees it
+
+
+@pytest.fixture(scope="module")
+def folder():
+    return house_path(HOUSE)
+
+
+def test_pretraining_views_have_consistent_labels(folder):
+    data = simdata.pretrain_views([folder], 6, np.random.default_rng(0))
+    assert data["rgb"].shape == (6, 224, 224, 3) and data["rgb"].dtype == np.uint8
+    assert data["seg"].shape == (6, 56, 56) and data["depth"].shape == (6, 56, 56)
+    classes = data["classes"]
+    assert {"floor", "wall"} <= {classes[i] for i in np.unique(data["seg"]) if i >= 0}
+    assert 0.05 < data["depth"].min() and data["depth"].max() < 30
+    state, hist = pretrain_encoder("eqa_cnn", data, len(classes), epochs=1, batch=3, val=data,
+                                   log=lambda *a: None)
+    assert np.isfinite(hist[0]["seg_loss"]) and 0 <= hist[0]["val_seg_acc"] <= 1
+    assert set(state) == set(agents.build("pacman", words=["<pad>", "<unk>"]).encoder.state_dict())
+
+
+def test_oracle_episodes_train_act_and_answer(folder, tmp_path):
+    torch.manual_seed(0)
+    enc = agents.build("pacman", words=["<pad>", "<unk>"]).encoder.state_dict()
+    cache = FeatureCache.from_state_dicts({"eqa_cnn": enc}, frame_file=tmp_path / "f.frames")
+    eps = simdata.oracle_episodes("eqa", [folder], cache, np.random.default_rng(1), spawns=(4,),
+                                  per_house=3, noise=0.2, log=lambda *a: None)
+    assert len(eps) >= 2
+    for ep in eps:
+        assert ep["d_T"] < 0.3  # the closed-loop oracle reaches the target's viewing area
+        assert ep["actions"][-1] == 3 and ep["labels"][-1] == 3 and len(ep["labels"]) == ep["length"]
+    data = EpisodeSet(cache.tensors(), eps)
+    assert data.feats["eqa_cnn"].shape == (sum(e["length"] for e in eps), 3200)
+    again = encode_frame_file(tmp_path / "f.frames", "eqa_cnn", enc)  # stored frames re-encode identically
+    assert torch.allclose(again.float(), data.feats["eqa_cnn"].float(), atol=1e-2)
+    data.save(tmp_path / "eps.pt")
+    data = EpisodeSet.load(tmp_path / "eps.pt")
+
+    words = Vocab.for_words(e["question"] for e in eps).tokens
+    nav = agents.build("pacman", words=words)
+    nav.encoder.load_state_dict(enc)
+    hist = train_navigator(nav, data, data, epochs=3, log=lambda *a: None)
+    assert hist[-1]["loss"] < hist[0]["loss"]
+    qa = agents.build("qa", words=words, labels=sorted({e["answer"] for e in eps}))
+    qa.encoder.load_state_dict(enc)
+    train_answerer(qa, data, data, epochs=3, log=lambda *a: None)
+
+    path = save_checkpoint(tmp_path / "pacman.pt", nav.eval())
+    nav2, _ = load_checkpoint(path, kind="navigator")
+    from mjembodied.env import load
+    env = load("eqa", house=str(folder), seed=0)
+    try:
+        rec = run_episode(env, nav2, qa, spawn_steps=4, max_steps=8)
+    finally:
+        env.close()
+    assert 1 <= rec["steps"] <= 8 and rec["prediction"] in qa.labels.tokens
+    assert rec["d_min"] <= rec["d_0"] + 1e-9 and np.isclose(rec["d_delta"], rec["d_0"] - rec["d_T"])
