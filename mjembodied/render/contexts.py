@@ -25,7 +25,13 @@ def register_renderer(renderer) -> None:
 
 
 def track_physics(physics) -> None:
-    """Make texture writes to ``physics.model.ptr`` reach this dm_control Physics' context."""
+    """Make texture writes to ``physics.model.ptr`` reach this dm_control Physics' context.
+
+    A ``weakref.proxy`` (what composer's ``env.physics`` returns) cannot be weakly
+    referenced; it is skipped — the environments register the Physics behind it themselves.
+    """
+    if isinstance(physics, (weakref.ProxyType, weakref.CallableProxyType)):
+        return
     _physics.add(physics)
 
 
