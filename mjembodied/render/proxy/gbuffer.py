@@ -6,24 +6,26 @@ import dataclasses
 
 import torch
 
+from .texture import SamplingPlan
+
 
 @dataclasses.dataclass(frozen=True)
 class GBuffer:
     """Rasterized + interpolated views (B of them), ready for texturing and shading.
 
-    batch, height, width: image size. pixel (P,) int64 flat index b*H*W + row*W + col of the
-    covered pixels; lit (P, 3) float32 interpolated Gouraud colour (carries gradients when
-    vertex positions require them); uv (P, 2) float32 texture coordinates; lod (P,) float32
-    mip level of detail; texture (P,) int64 texture id (-1 untextured); base (P, 3) float32
-    texel colour from the model's own textures (1 where untextured); depth (B, H, W)
-    float32 eye depth in metres (background: zfar); segmentation (B, H, W) int64 geom id
-    (-1 background).
+    Per-pixel fields are dense over the B*H*W pixels, flat index b*H*W + row*W + col (row 0
+    = top): lit (BHW, 3) float32 interpolated Gouraud colour (0 on background; carries
+    gradients when vertex positions require them); uv (BHW, 2) float32 texture coordinates;
+    lod (BHW,) float32 mip level of detail; texture (BHW,) int64 texture id (-1 untextured
+    or background); base (BHW, 3) float32 texel colour from the model's own textures (1
+    where untextured); depth (B, H, W) float32 eye depth in metres (background: zfar);
+    segmentation (B, H, W) int64 geom id (-1 background); plans maps texture id to the
+    :class:`SamplingPlan` of its pixels (rows are flat pixel indices).
     """
 
     batch: int
     height: int
     width: int
-    pixel: torch.Tensor
     lit: torch.Tensor
     uv: torch.Tensor
     lod: torch.Tensor
@@ -31,6 +33,7 @@ class GBuffer:
     base: torch.Tensor
     depth: torch.Tensor
     segmentation: torch.Tensor
+    plans: dict = dataclasses.field(default_factory=dict)
 
     @staticmethod
     def stack(buffers: list["GBuffer"]) -> "GBuffer":
@@ -44,15 +47,17 @@ class GBuffer:
         for b in buffers:
             offsets.append(n)
             n += b.batch * h * w
-        return GBuffer(
-            batch=sum(b.batch for b in buffers), height=h, width=w,
-            pixel=torch.cat([b.pixel + o for b, o in zip(buffers, offsets)]),
-            lit=torch.cat([b.lit for b in buffers]), uv=torch.cat([b.uv for b in buffers]),
-            lod=torch.cat([b.lod for b in buffers]),
-            texture=torch.cat([b.texture for b in buffers]),
-            base=torch.cat([b.base for b in buffers]),
-            depth=torch.cat([b.depth for b in buffers]),
-            segmentation=torch.cat([b.segmentation for b in buffers]))
+        plans = {}
+        for tid in sorted({t for b in buffers for t in b.plans}):
+            have = [(b.plans[tid], o) for b, o in zip(buffers, offsets) if tid in b.plans]
+            plans[tid] = SamplingPlan.concat([p for p, _ in have], [o for _, o in have],
+                                             rows_total=n)
+
+        def cat(field):
+            return torch.cat([getattr(b, field) for b in buffers])
+
+        return GBuffer(sum(b.batch for b in buffers), h, w, cat("lit"), cat("uv"), cat("lod"),
+                       cat("texture"), cat("base"), cat("depth"), cat("segmentation"), plans)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -97,65 +97,101 @@ def _screen_bounds(tri: torch.Tensor, near: float, width: int, height: int):
 def rasterize(clip: torch.Tensor, faces: torch.Tensor, face_cull: torch.Tensor,
               height: int, width: int, near: float, far: float,
               settings: RasterSettings | None = None) -> Fragments:
-    """Visible triangle per pixel.
+    """Visible triangle per pixel (scanline spans, then one z-buffer scatter).
 
     clip (V, 3) float32 clip coordinates (X, Y, W) with W the eye depth; faces (F, 3) int64;
     face_cull (F,) int8 (+1 cull back faces, -1 cull front faces, 0 none).
+
+    Every constraint on a pixel centre — the three edge functions ``e_i >= 0`` and the depth
+    window ``1/far <= sum(e) <= 1/near`` — is linear along a row, so each (triangle, row)
+    pair yields an exact span of covered pixel centres; only covered pixels are generated.
     """
     settings = settings or RasterSettings()
     clip = clip.detach().float()
-    tri = clip[faces]                                   # (F, 3, 3)
-    w = tri[..., 2]
-    keep = (w >= near).any(1) & (w <= far).any(1)
+    x, y, w = clip.unbind(1)
+    # per-vertex outcodes: a triangle whose three vertices lie beyond one frustum plane
+    # cannot cover a pixel
+    out = torch.stack([x > w, x < -w, y > w, y < -w, w < near, w > far], 1)
+    cand = torch.nonzero(~out[faces].all(1).any(1)).squeeze(1)
+    tri = clip[faces[cand]]                             # (N, 3, 3)
     adj, det = edge_coefficients(tri)
-    keep &= det != 0
+    keep = det != 0
     if settings.cull_backfaces:
-        keep &= ~((face_cull > 0) & (det < 0)) & ~((face_cull < 0) & (det > 0))
+        cull = face_cull[cand]
+        keep &= ~((cull > 0) & (det < 0)) & ~((cull < 0) & (det > 0))
+    sel = torch.nonzero(keep).squeeze(1)
+    tri, adj, det, cand = tri[sel], adj[sel], det[sel], cand[sel]
     x0, x1, y0, y1, ok = _screen_bounds(tri, near, width, height)
-    keep &= ok
-    idx = torch.nonzero(keep).squeeze(1)
-    nx, ny = (x1 - x0 + 1)[idx], (y1 - y0 + 1)[idx]
-    counts = nx * ny
+    sel = torch.nonzero(ok).squeeze(1)
     npix = height * width
     sentinel = torch.iinfo(torch.int64).max
     zbuf = torch.full((npix,), sentinel, dtype=torch.int64)
     nf = faces.shape[0]
-    if len(idx):
-        ends = torch.cumsum(counts, 0)
-        start = 0
-        while start < len(idx):
-            base = int(ends[start - 1]) if start else 0
-            stop = int(torch.searchsorted(ends, base + settings.max_candidates, right=True))
-            stop = max(stop, start + 1)
-            _raster_chunk(idx[start:stop], counts[start:stop], nx[start:stop], x0, y0, adj,
-                          det, near, far, width, height, nf, zbuf)
-            start = stop
+    if len(sel):
+        spans = _row_spans(cand[sel], adj[sel] / det[sel, None, None], x0[sel], x1[sel],
+                           y0[sel], y1[sel], near, far, width, height)
+        _fill_spans(*spans, width, nf, zbuf, settings.max_candidates)
     hit = zbuf != sentinel
     face = torch.full((npix,), -1, dtype=torch.int64)
     face[hit] = (nf - 1) - (zbuf[hit] & 0xFFFFFFFF)
     return Fragments(face.view(height, width), height, width)
 
 
-def _raster_chunk(tris, counts, nx, x0, y0, adj, det, near, far, width, height, nf, zbuf):
+def _local_index(counts: torch.Tensor) -> torch.Tensor:
+    """0, 1, ..., counts[0]-1, 0, 1, ..., counts[1]-1, ... (int64)."""
     total = int(counts.sum())
-    owner = torch.repeat_interleave(torch.arange(len(tris)), counts)
     first = torch.cumsum(counts, 0) - counts
-    local = torch.arange(total) - first[owner]
-    t = tris[owner]
-    px = x0[t] + local % nx[owner]
-    py = y0[t] + torch.div(local, nx[owner], rounding_mode="floor")
-    ndc_x = (px.float() + 0.5) * (2.0 / width) - 1.0
-    ndc_y = 1.0 - (py.float() + 0.5) * (2.0 / height)
-    a = adj[t]                                            # (N, 3, 3)
-    e = a[:, :, 0] * ndc_x[:, None] + a[:, :, 1] * ndc_y[:, None] + a[:, :, 2]
-    e = e / det[t][:, None]
-    s = e.sum(1)
-    inside = (e >= 0).all(1) & (s > 0)
-    depth = 1.0 / s
-    inside &= (depth >= near) & (depth <= far)
-    if not bool(inside.any()):
-        return
-    pix = (py * width + px)[inside]
-    bits = depth[inside].contiguous().view(torch.int32).long()
-    key = (bits << 32) | ((nf - 1) - t[inside])
-    zbuf.scatter_reduce_(0, pix, key, reduce="amin")
+    return torch.arange(total) - torch.repeat_interleave(first, counts, output_size=total)
+
+
+def _row_spans(tris, coef, x0, x1, y0, y1, near, far, width, height):
+    """Covered pixel-centre span [lo, hi] of every (triangle, row) pair.
+
+    coef (N, 3, 3): edge functions e_i = coef[i] . (x_ndc, y_ndc, 1). Returns per span the
+    triangle index, row, lo, hi and the line (a, b) with sum(e) = a * col + b = 1 / depth.
+    """
+    rows = y1 - y0 + 1
+    nrow = int(rows.sum())
+    py = torch.repeat_interleave(y0, rows, output_size=nrow) + _local_index(rows)
+    ndc_y = 1.0 - (py.double() + 0.5) * (2.0 / height)
+    c = torch.repeat_interleave(coef.double(), rows, dim=0, output_size=nrow)  # (R, 3, 3)
+    sx = 2.0 / width
+    a = c[:, :, 0] * sx                                               # per-column slope
+    b = c[:, :, 0] * (0.5 * sx - 1.0) + c[:, :, 1] * ndc_y[:, None] + c[:, :, 2]
+    sa, sb = a.sum(1), b.sum(1)
+    # constraints a_k col + b_k >= 0: three edges, sum(e) <= 1/near, sum(e) >= 1/far
+    A = torch.cat([a, -sa[:, None], sa[:, None]], 1)
+    B = torch.cat([b, (1.0 / near - sb)[:, None], (sb - 1.0 / far)[:, None]], 1)
+    root = -B / torch.where(A == 0, torch.ones_like(A), A)
+    lo = torch.where(A > 0, root, -torch.inf).amax(1)
+    hi = torch.where(A < 0, root, torch.inf).amin(1)
+    dead = ((A == 0) & (B < 0)).any(1)
+    lo = torch.maximum(torch.ceil(lo - 1e-9),
+                       torch.repeat_interleave(x0, rows, output_size=nrow).double())
+    hi = torch.minimum(torch.floor(hi + 1e-9),
+                       torch.repeat_interleave(x1, rows, output_size=nrow).double())
+    good = torch.nonzero(~dead & (hi >= lo)).squeeze(1)
+    tri = torch.repeat_interleave(tris, rows, output_size=nrow)
+    return (tri[good], py[good], lo[good].long(), hi[good].long(), sa[good], sb[good])
+
+
+def _fill_spans(tri, py, lo, hi, sa, sb, width, nf, zbuf, budget):
+    counts = hi - lo + 1
+    ends = torch.cumsum(counts, 0)
+    s_lo = sa * lo.double() + sb                       # 1 / depth at each span's first pixel
+    start = 0
+    while start < len(counts):
+        base = int(ends[start - 1]) if start else 0
+        stop = max(int(torch.searchsorted(ends, base + budget, right=True)), start + 1)
+        cnt = counts[start:stop]
+        total = int(cnt.sum())
+        local = _local_index(cnt)
+
+        def rep(x):
+            return torch.repeat_interleave(x[start:stop], cnt, output_size=total)
+
+        depth = (1.0 / (rep(s_lo) + rep(sa) * local)).float()
+        pix = rep(py * width + lo) + local
+        key = (depth.view(torch.int32).long() << 32) | rep((nf - 1) - tri)
+        zbuf.scatter_reduce_(0, pix, key, reduce="amin")
+        start = stop

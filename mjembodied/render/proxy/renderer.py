@@ -123,23 +123,32 @@ class ProxyRenderer:
         frags = rasterize(clip, geo.faces, geo.face_cull, h, w, cam.near, cam.far,
                           self.settings.raster)
         pb = _interp.barycentrics(clip, geo.faces, frags)
-        slot_v = geo.vertex_slot
-        lit_v = vertex_lighting(geo.positions, geo.normals,
+        # Gouraud: light only the corners of visible triangles, then interpolate
+        vis, local = torch.unique(pb.face, return_inverse=True)
+        corners = geo.faces[vis]                                   # (Fv, 3)
+        slot_c = geo.vertex_slot[corners.reshape(-1)]
+        lit_c = vertex_lighting(geo.positions[corners.reshape(-1)],
+                                geo.normals[corners.reshape(-1)],
                                 torch.as_tensor(cam.pos, dtype=torch.float32),
-                                geo.slot_rgba[slot_v, :3], geo.slot_specular[slot_v],
-                                geo.slot_shininess[slot_v], geo.slot_emission[slot_v], lights)
-        lit = _interp.interpolate(lit_v, geo.faces, pb)
-        uv = _interp.interpolate(geo.uvs, geo.faces, pb).detach()
-        face_slot = slot_v[geo.faces[pb.face, 0]]
-        tex_id = geo.slot_texture[face_slot]
-        lam = self._lod(pb, geo, tex_id)
-        base = self._sample_model(tex_id, uv, lam)
-        depth = torch.full((h * w,), float(cam.far))
+                                geo.slot_rgba[slot_c, :3], geo.slot_specular[slot_c],
+                                geo.slot_shininess[slot_c], geo.slot_emission[slot_c], lights)
+        npix = h * w
+        lit_p = (pb.bary[..., None] * lit_c.view(-1, 3, 3)[local]).sum(1)
+        lit = torch.zeros(npix, 3, dtype=lit_p.dtype).index_copy(0, pb.pixel, lit_p)
+        uv = torch.zeros(npix, 2)
+        uv[pb.pixel] = _interp.interpolate(geo.uvs, geo.faces, pb).detach()
+        face_slot = geo.vertex_slot[geo.faces[pb.face, 0]]
+        tex_id = torch.full((npix,), -1, dtype=torch.int64)
+        tex_id[pb.pixel] = geo.slot_texture[face_slot]
+        lam = torch.zeros(npix)
+        lam[pb.pixel] = self._lod(pb, geo, tex_id[pb.pixel])
+        base, plans = self._sample_model(tex_id, uv, lam)
+        depth = torch.full((npix,), float(cam.far))
         depth[pb.pixel] = pb.depth.detach()
-        seg = torch.full((h * w,), -1, dtype=torch.int64)
+        seg = torch.full((npix,), -1, dtype=torch.int64)
         seg[pb.pixel] = geo.slot_geom[face_slot]
-        return GBuffer(1, h, w, pb.pixel, lit, uv, lam, tex_id, base,
-                       depth.view(1, h, w), seg.view(1, h, w))
+        return GBuffer(1, h, w, lit, uv, lam, tex_id, base, depth.view(1, h, w),
+                       seg.view(1, h, w), plans)
 
     def shade(self, gbuffer: GBuffer, textures: dict | None = None) -> torch.Tensor:
         """Stages 3-4 on a cached G-buffer -> (B, H, W, 3) float32 in [0, 1].
@@ -147,21 +156,25 @@ class ProxyRenderer:
         Only pixels of the substituted ``textures`` are re-sampled; the rest reuse the
         G-buffer's model-texture samples.
         """
-        tex = gbuffer.base
+        keep = None
+        sampled = []
         for name, value in (textures or {}).items():
             tid = _textures.texture_id(self.model, name)
             value = self._check_texture(name, tid, value)
-            idx = torch.nonzero(gbuffer.texture == tid).squeeze(1)
-            if idx.numel() == 0:
-                tex = tex + 0.0 * value.sum()  # keep the graph connected: zero gradient
+            plan = gbuffer.plans.get(tid)
+            if plan is None:  # not in view: zero gradient, graph still connected
+                sampled.append(0.0 * value.sum())
                 continue
             pyr = _tex.build_pyramid(value, self._is_srgb(tid))
-            vals = _tex.sample(pyr, gbuffer.uv[idx], gbuffer.lod[idx])[:, :3]
-            tex = tex.index_copy(0, idx, vals.to(tex.dtype))
+            sampled.append(plan.apply(pyr.texels[:, :3].contiguous()))
+            if keep is None:
+                keep = torch.ones(gbuffer.base.shape[0], 1)
+            keep[plan.rows] = 0.0
+        tex = gbuffer.base if keep is None else gbuffer.base * keep
+        for part in sampled:
+            tex = tex + part
         colour = modulate(gbuffer.lit, tex)
-        b, h, w = gbuffer.batch, gbuffer.height, gbuffer.width
-        img = torch.zeros(b * h * w, 3, dtype=colour.dtype).index_copy(0, gbuffer.pixel, colour)
-        return img.view(b, h, w, 3)
+        return colour.view(gbuffer.batch, gbuffer.height, gbuffer.width, 3)
 
     # -- internals -----------------------------------------------------------------------
     def _check_texture(self, name, tid, value) -> torch.Tensor:
@@ -211,15 +224,23 @@ class ProxyRenderer:
         lam[sel] = _tex.lod(*at, tw, th, self.settings.lod_norm)
         return lam
 
-    def _sample_model(self, tex_id, uv, lam) -> torch.Tensor:
+    def _sample_model(self, tex_id, uv, lam):
+        """Model-texture colours (R, 3) (1 where untextured) and a sampling plan per texture.
+
+        tex_id (R,), uv (R, 2), lam (R,) are dense per pixel."""
         base = torch.ones(tex_id.shape[0], 3)
+        plans = {}
         with torch.no_grad():
             for tid in torch.unique(tex_id).tolist():
                 if tid < 0:
                     continue
                 idx = torch.nonzero(tex_id == tid).squeeze(1)
-                base[idx] = _tex.sample(self._pyramid(tid), uv[idx], lam[idx])[:, :3]
-        return base
+                pyr = self._pyramid(tid)
+                taps, wts = _tex.trilinear_taps(pyr, uv[idx], lam[idx])
+                plan = _tex.SamplingPlan(idx, taps, wts, pyr.texels.shape[0], tex_id.shape[0])
+                plans[tid] = plan
+                base[idx] = (plan.matrix @ pyr.texels[:, :3].contiguous())[idx]
+        return base, plans
 
     def _pose_headlight(self, lights, cam):
         """Re-aim the headlight (scene light 0 when active) at an explicit camera pose."""

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import warnings
 
 import torch
 import torch.nn.functional as F
@@ -35,6 +36,16 @@ class MipPyramid:
     @property
     def levels(self) -> int:
         return int(self.widths.shape[0])
+
+
+def pyramid_layout(height: int, width: int):
+    """(widths, heights, offsets) int64 (L,) of the mip chain of a height x width texture."""
+    hs, ws = [height], [width]
+    while hs[-1] > 1 or ws[-1] > 1:
+        hs.append(max(1, hs[-1] // 2))
+        ws.append(max(1, ws[-1] // 2))
+    hs, ws = torch.tensor(hs), torch.tensor(ws)
+    return ws, hs, torch.cumsum(hs * ws, 0) - hs * ws
 
 
 def build_pyramid(tex: torch.Tensor, srgb: bool) -> MipPyramid:
@@ -95,6 +106,67 @@ def _bilinear_taps(pyr: MipPyramid, level: torch.Tensor, uv: torch.Tensor):
                        off + j1 * w + i0, off + j1 * w + i1], 1)
     wts = torch.stack([(1 - fu) * (1 - fv), fu * (1 - fv), (1 - fu) * fv, fu * fv], 1)
     return idx, wts
+
+
+def trilinear_taps(pyr: MipPyramid, uv: torch.Tensor, lam: torch.Tensor):
+    """The 8 texel indices (P, 8) into ``pyr.texels`` and weights (P, 8) of trilinear
+    sampling at ``uv`` (P, 2) with LOD ``lam`` (P,); λ <= 0 magnifies (level 0 only)."""
+    uv = uv.detach().float()
+    top = pyr.levels - 1
+    lam = lam.detach().clamp(0.0, float(top))
+    l0 = torch.floor(lam).long()
+    l1 = torch.clamp(l0 + 1, max=top)
+    frac = lam - l0.float()
+    idx0, w0 = _bilinear_taps(pyr, l0, uv)
+    idx1, w1 = _bilinear_taps(pyr, l1, uv)
+    return (torch.cat([idx0, idx1], 1),
+            torch.cat([w0 * (1 - frac)[:, None], w1 * frac[:, None]], 1))
+
+
+class SamplingPlan:
+    """Trilinear sampling of one texture at fixed pixels, as a sparse (R, N) matrix.
+
+    For a fixed view the taps and weights do not depend on the texels, so sampling is a
+    sparse matrix product whose transpose (precomputed) is the backward pass: this is what
+    makes cached re-shading fast. ``rows`` (P,) are the output rows (flat pixel indices in
+    [0, R)) the P samples land in; the other rows of the product are zero.
+    """
+
+    def __init__(self, rows: torch.Tensor, taps: torch.Tensor, weights: torch.Tensor,
+                 ntexels: int, rows_total: int):
+        self.rows, self.taps, self.weights = rows, taps, weights
+        self.ntexels, self.rows_total = ntexels, rows_total
+        r = rows.repeat_interleave(taps.shape[1])
+        with warnings.catch_warnings():  # CSR support is "beta" in torch; we rely on matmul
+            warnings.simplefilter("ignore", UserWarning)
+            coo = torch.sparse_coo_tensor(torch.stack([r, taps.reshape(-1)]),
+                                          weights.reshape(-1).float(), (rows_total, ntexels),
+                                          check_invariants=False).coalesce()
+            self.matrix = coo.to_sparse_csr()
+            self.matrix_t = coo.t().coalesce().to_sparse_csr()
+
+    @staticmethod
+    def concat(plans: list["SamplingPlan"], row_offsets: list[int],
+               rows_total: int) -> "SamplingPlan":
+        return SamplingPlan(torch.cat([p.rows + o for p, o in zip(plans, row_offsets)]),
+                            torch.cat([p.taps for p in plans]),
+                            torch.cat([p.weights for p in plans]), plans[0].ntexels, rows_total)
+
+    def apply(self, texels: torch.Tensor) -> torch.Tensor:
+        """(R, C) colours, zero outside ``rows``, from pyramid texels (N, C);
+        differentiable w.r.t. texels."""
+        return _PlanSample.apply(texels, self)
+
+
+class _PlanSample(torch.autograd.Function):
+    @staticmethod
+    def forward(ctx, texels, plan):
+        ctx.plan = plan
+        return plan.matrix @ texels
+
+    @staticmethod
+    def backward(ctx, grad):
+        return ctx.plan.matrix_t @ grad.contiguous(), None
 
 
 def sample(pyr: MipPyramid, uv: torch.Tensor, lam: torch.Tensor) -> torch.Tensor:
