@@ -32,7 +32,8 @@ def _space(spec):
     if np.issubdtype(dtype, np.integer):
         info = np.iinfo(dtype)
         return spaces.Box(info.min, info.max, spec.shape, dtype)
-    return spaces.Box(-np.inf, np.inf, spec.shape, dtype)
+    big = np.finfo(dtype).max  # depth / pose are finite but unbounded a priori
+    return spaces.Box(-big, big, spec.shape, dtype)
 
 
 class HouseGymEnv(gymnasium.Env):

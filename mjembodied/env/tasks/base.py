@@ -245,9 +245,13 @@ class HouseTask(composer.Task):
                              f"unexpected {sorted(extra)}")
 
         def integer(key, n):
-            val = np.asarray(action[key])
-            if val.size != 1 or not np.isfinite(val.astype(float)).all():
-                raise ValueError(f"action[{key!r}] must be one finite integer, got {action[key]!r}")
+            try:
+                val = np.asarray(action[key], dtype=float)
+            except (TypeError, ValueError):
+                val = np.array([np.nan, np.nan])
+            if val.size != 1 or not np.isfinite(val).all():
+                raise ValueError(f"action[{key!r}] must be one finite integer in [0, {n - 1}], "
+                                 f"got {action[key]!r}")
             f = float(val.reshape(-1)[0])
             if f != int(f) or not 0 <= int(f) < n:
                 raise ValueError(f"action[{key!r}] must be an integer in [0, {n - 1}], got {action[key]!r}")

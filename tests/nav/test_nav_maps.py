@@ -1,0 +1,98 @@
+"""Occupancy from collision geometry, geodesic distance, oracle plans, T-N spawns."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+from dm_control import mjcf
+
+import mjembodied  # noqa: F401  (headless GL backend before mujoco renders)
+from mjembodied.env.house import HouseInfo
+from mjembodied.env.robot import Robot
+from mjembodied.nav.planner import FORWARD, STOP, Lattice
+from mjembodied.nav.world import NavWorld, SpawnError
+
+HOUSE = Path(__file__).parents[1] / "env" / "fixtures" / "tiny_house"
+
+
+@pytest.fixture(scope="module")
+def world():
+    arena = mjcf.from_path(str(HOUSE / "house.xml"))
+    robot = Robot()
+    arena.attach(robot.mjcf_model)
+    physics = mjcf.Physics.from_mjcf_model(arena)
+    w = NavWorld(physics.model.ptr, physics.data.ptr, HouseInfo.load(HOUSE),
+                 robot.config.collision_parts(), robot_body="robot/base")
+    yield w, physics
+    physics.free()
+
+
+def test_occupancy_follows_walls_furniture_and_footprint(world):
+    w, _ = world
+    occ = w.occupancy
+    assert not occ.is_free(np.array([6.0, 4.0]))          # inside the wall
+    assert not occ.is_free(np.array([5.80, 4.0]))         # closer than radius + margin
+    assert occ.is_free(np.array([5.70, 4.0]))             # 0.25 m from the wall face
+    assert occ.is_free(np.array([6.0, 2.5]))              # the door opening
+    assert not occ.is_free(np.array([1.0, 2.5]))          # the sofa
+    # table top (z 0.44) is above the base (0.30) but hits the mast: blocked near its centre,
+    # free under its edge for the base alone
+    assert not occ.is_free(np.array([2.6, 2.5]))
+    # every room is reachable from every other through the doors
+    f = w.field([w.house.object("plant_0")])
+    for room in w.house.rooms:
+        centre = room.polygon.mean(axis=0)
+        assert np.isfinite(f(centre)), room.id
+
+
+def test_geodesic_distance_exceeds_straight_line_through_a_wall(world):
+    w, _ = world
+    sofa = w.house.object("sofa_0")
+    f = w.field([sofa])
+    a = np.array([1.0, 5.6])      # bedroom, right behind the wall from the living-room sofa
+    goal_xy = w.occupancy.to_world(np.argwhere(f.goal))
+    straight = np.min(np.linalg.norm(goal_xy - a, axis=1))
+    assert f(a) > straight + 0.5
+    assert f(goal_xy[0]) == 0.0
+    assert np.all(f.distance[f.reachable] >= 0)
+
+
+def test_oracle_plan_reaches_viewing_area_and_faces_target(world):
+    w, _ = world
+    bed = w.house.object("bed_0")
+    plan = w.plan((4.0, 2.0, 0.0), [bed])
+    assert plan.actions[-1] == STOP
+    lat = Lattice()
+    pose = (4.0, 2.0, 0.0)
+    for a in plan.actions[:-1]:
+        pose = lat.apply(pose, a)
+        assert w.occupancy.is_free(np.array(pose[:2]))
+    assert w.field([bed])(np.array(pose[:2])) == 0.0
+    c = (bed.bbox_min[:2] + bed.bbox_max[:2]) / 2
+    bearing = math.atan2(c[1] - pose[1], c[0] - pose[0])
+    assert abs((bearing - pose[2] + math.pi) % (2 * math.pi) - math.pi) <= lat.turn / 2 + 1e-9
+    # near-shortest: forward count close to the geodesic distance
+    forwards = sum(a == FORWARD for a in plan.actions)
+    d0 = w.field([bed])(np.array([4.0, 2.0]))
+    assert d0 / 0.25 - 1 <= forwards <= d0 / 0.25 * 1.25 + 2
+
+
+@pytest.mark.parametrize("n", [0, 10, 30])
+def test_spawn_is_n_actions_back_along_the_oracle_path(world, n):
+    w, _ = world
+    plant = w.house.object("plant_0")
+    pose, tail = w.spawn([plant], n, np.random.default_rng(n))
+    assert len(tail) == n + 1 and tail.actions[-1] == STOP
+    assert len(w.plan(pose, [plant])) <= n + 1     # replanning from there is no longer
+    if n:
+        assert w.field([plant])(np.array(pose[:2])) > 0
+
+
+def test_spawn_too_far_raises_with_the_longest_length(world):
+    w, _ = world
+    with pytest.raises(SpawnError, match=r"spawn_steps=400 is longer than any path.*choose spawn_steps <="):
+        w.spawn([w.house.object("sofa_0")], 400, np.random.default_rng(0))
