@@ -185,7 +185,10 @@ class ProxyRenderer:
         if tuple(value.shape) != shape:
             raise ValueError(f"texture {name!r} has shape {shape} (H, W, C); got "
                              f"{tuple(value.shape)}")
-        return value.float()
+        if not value.is_floating_point():
+            raise ValueError(f"texture {name!r} must be a float tensor in [0, 1], got "
+                             f"{value.dtype}")
+        return value
 
     def _is_srgb(self, tid: int) -> bool:
         return int(self.model.tex_colorspace[tid]) == int(mujoco.mjtColorSpace.mjCOLORSPACE_SRGB)

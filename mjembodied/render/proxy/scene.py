@@ -361,10 +361,8 @@ class SceneReader:
 
     def _texcoords(self, g, uv, kind, rep) -> np.ndarray:
         """Texture coordinates (n, 2) OpenGL sees for one piece of mjvGeom ``g``."""
-        if kind == "canonical":
+        if kind in ("canonical", "texcoord"):   # MuJoCo scales mesh texcoords too
             return uv * rep
-        if kind == "texcoord":
-            return uv
         size = np.asarray(g.size, np.float64)   # texgen planes, pre-scaled mesh data
         scl = np.where(size[:2] > 0, rep / np.maximum(1e-15, size[:2]), rep)
         return np.stack([0.5 * scl[0] * uv[:, 0] - 0.5, -0.5 * scl[1] * uv[:, 1] - 0.5], 1)

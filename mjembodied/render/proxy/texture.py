@@ -52,7 +52,9 @@ def build_pyramid(tex: torch.Tensor, srgb: bool) -> MipPyramid:
     """Mip pyramid of ``tex`` (H, W, C) float in [0, 1] (the stored, maybe-sRGB values)."""
     if srgb:
         tex = srgb_to_linear(tex)
-    img = tex.permute(2, 0, 1)[None].float()
+    img = tex.permute(2, 0, 1)[None]
+    if not img.is_floating_point():
+        img = img.float()
     levels = [img]
     while levels[-1].shape[-1] > 1 or levels[-1].shape[-2] > 1:
         h, w = levels[-1].shape[-2:]
@@ -158,15 +160,25 @@ class SamplingPlan:
         return _PlanSample.apply(texels, self)
 
 
+    def matrices(self, dtype: torch.dtype):
+        """(matrix, transpose) as CSR tensors of ``dtype`` (float64 for gradcheck)."""
+        if dtype == torch.float32:
+            return self.matrix, self.matrix_t
+        cache = self.__dict__.setdefault("_cast", {})
+        if dtype not in cache:
+            cache[dtype] = (self.matrix.to(dtype), self.matrix_t.to(dtype))
+        return cache[dtype]
+
+
 class _PlanSample(torch.autograd.Function):
     @staticmethod
     def forward(ctx, texels, plan):
-        ctx.plan = plan
-        return plan.matrix @ texels
+        ctx.plan, ctx.dtype = plan, texels.dtype
+        return plan.matrices(texels.dtype)[0] @ texels
 
     @staticmethod
     def backward(ctx, grad):
-        return ctx.plan.matrix_t @ grad.contiguous(), None
+        return ctx.plan.matrices(ctx.dtype)[1] @ grad.to(ctx.dtype).contiguous(), None
 
 
 def sample(pyr: MipPyramid, uv: torch.Tensor, lam: torch.Tensor) -> torch.Tensor:
