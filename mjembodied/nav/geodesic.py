@@ -116,7 +116,11 @@ def viewing_area(occupancy: OccupancyMap, footprint: np.ndarray, blockers: np.nd
         if rr.size:
             tr, tc = ind[0][rr, cc], ind[1][rr, cc]
             n = max(int(np.ceil(radius / res * 2)), 2)
-            s = np.linspace(0.0, 1.0, n)[None, :]
+            # the last 0.2 m before the target are not checked: wall-mounted objects (mirrors,
+            # shelves) touch their wall
+            length = np.hypot(tr - rr, tc - cc) * res
+            stop = np.clip(1.0 - 0.2 / np.maximum(length, 1e-9), 0.0, 1.0)[:, None]
+            s = np.linspace(0.0, 1.0, n)[None, :] * stop
             pr = np.rint(rr[:, None] + (tr - rr)[:, None] * s).astype(int)
             pc = np.rint(cc[:, None] + (tc - cc)[:, None] * s).astype(int)
             seen = ~blockers[pr, pc].any(axis=1)

@@ -57,10 +57,14 @@ class NavWorld:
         key = tuple(sorted(o.id for o in objects))
         if key not in self._fields:
             goal = np.zeros(self.occupancy.shape, bool)
-            for o in objects:
-                fp = self.footprint(o)
-                goal |= viewing_area(self.occupancy, fp, self._blockers & ~fp, self.view_radius)
-            self._fields[key] = DistanceField.compute(self.occupancy, goal, self.graph)
+            try:
+                for o in objects:
+                    fp = self.footprint(o)
+                    goal |= viewing_area(self.occupancy, fp, self._blockers & ~fp, self.view_radius)
+                self._fields[key] = DistanceField.compute(self.occupancy, goal, self.graph)
+            except ValueError as e:
+                names = ", ".join(o.id for o in objects)
+                raise SpawnError(f"{names} cannot be reached by the robot: {e}") from e
         return self._fields[key]
 
     @staticmethod
