@@ -37,6 +37,14 @@ class EpisodeSet:
     def subset(self, keep) -> "EpisodeSet":
         return EpisodeSet(self.feats, [self.episodes[i] for i in keep])
 
+    def merged(self, other: "EpisodeSet") -> "EpisodeSet":
+        """Both sets' episodes over concatenated features (kinds present in both)."""
+        kinds = [k for k in self.feats if k in other.feats]
+        offset = len(next(iter(self.feats.values()))) if self.feats else 0
+        feats = {k: torch.cat([self.feats[k], other.feats[k]]) for k in kinds}
+        moved = [dict(ep, start=ep["start"] + offset) for ep in other.episodes]
+        return EpisodeSet(feats, self.episodes + moved)
+
     def save(self, path) -> Path:
         blob = {"feats": self.feats, "episodes": json.dumps(self.episodes)}
         write_atomic(Path(path), lambda tmp: torch.save(blob, tmp))

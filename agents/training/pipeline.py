@@ -100,7 +100,24 @@ class Pipeline:
         return data
 
     # ---- training -------------------------------------------------------------------
-    def train(self, name: str, out, epochs: int | None = None) -> dict:
+    def dagger(self, model, name: str, round_: int, houses: int, beta: float) -> EpisodeSet:
+        """Episodes driven by ``model`` on training houses with closed-loop oracle labels."""
+        kind = model.config["encoder"]
+        path = self.dir / f"dagger_{name}_{round_}.pt"
+        if path.is_file():
+            return EpisodeSet.load(path)
+        cache = FeatureCache.from_state_dicts({kind: self.encoder(kind)})
+        rng = np.random.default_rng([self.seed, 5, round_])
+        model.eval()
+        eps = simdata.oracle_episodes("eqa", self.houses("train")[:houses], cache, rng,
+                                      spawns=EPISODES["eqa"]["spawns"], per_house=EPISODES["eqa"]["per_house"],
+                                      policy=model, beta=beta, prior=self.prior(), log=self.log)
+        data = EpisodeSet(cache.tensors(), eps)
+        data.save(path)
+        return data
+
+    def train(self, name: str, out, epochs: int | None = None, dagger_rounds: int = 0,
+              dagger_houses: int = 20, dagger_beta: float = 0.3) -> dict:
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
         kind, arch = registry.MODELS[name]
@@ -122,6 +139,11 @@ class Pipeline:
         if kind == "navigator":
             history = train_navigator(model, train, val, epochs=epochs, seed=self.seed,
                                       resume_path=resume, log=self.log)
+            for r in range(dagger_rounds):  # DAgger: aggregate the learner's own states
+                train = train.merged(self.dagger(model, name, r, dagger_houses, dagger_beta))
+                self.log(f"DAgger round {r + 1}: {len(train)} episodes")
+                history += train_navigator(model, train, val, epochs=max(epochs // 2, 1), seed=self.seed + r + 1,
+                                           resume_path=out / f"{name}.dagger{r}.resume.pt", log=self.log)
             val_metrics = {k: v for k, v in history[-1].items() if k.startswith("val_")}
         else:
             history = train_answerer(model, train, val, epochs=epochs, seed=self.seed,
@@ -129,6 +151,7 @@ class Pipeline:
             val_metrics = {"val_acc": accuracy(model, val.episodes, val.feats)}
         model.eval()
         metrics = {"val": val_metrics, "train_episodes": len(train), "val_episodes": len(val),
+                   "dagger_rounds": dagger_rounds,
                    "epochs": epochs, "seconds": time.time() - t0}
         if kind in ("qa", "qa-question-only"):
             metrics["answer_prior"] = answer_prior(train.episodes)

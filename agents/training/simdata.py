@@ -158,7 +158,7 @@ def _env(task: str, folder, seed: int, spawn: int, prior=None):
 
 def oracle_episodes(task: str, folders, cache, rng: np.random.Generator, spawns=(10, 30, 50),
                     per_house: int = 12, noise: float = 0.0, policy=None, max_steps: int = 100,
-                    prior=None, log=print) -> list[dict]:
+                    prior=None, beta: float = 0.0, log=print) -> list[dict]:
     """Run ``per_house`` episodes of ``task`` (``eqa`` / ``evr``) in each house (spawn
     distances cycling through ``spawns``) with the closed-loop oracle — the shortest plan is
     re-computed from the robot's actual pose at every step, so controller drift never
@@ -167,7 +167,9 @@ def oracle_episodes(task: str, folders, cache, rng: np.random.Generator, spawns=
     ``prior``: the :func:`answer_prior` that entropy-balances EQA questions (None: the
     environment's default). ``noise``: the probability that an executed action is a random non-stop action instead of
     the oracle's (recovery data); ``policy``: a navigator whose own actions are executed
-    instead (DAgger); the oracle's action is always recorded as the label.
+    instead (DAgger; with probability ``beta`` a step follows the oracle instead, and an
+    episode lasts at most 2 × spawn + 10 actions); the oracle's action is always recorded
+    as the label.
 
     Each episode dict: ``start``/``length`` (feature rows of the frame before each action),
     ``actions`` (executed action ids, last = stop), ``labels`` (oracle action per frame),
@@ -184,7 +186,8 @@ def oracle_episodes(task: str, folders, cache, rng: np.random.Generator, spawns=
         try:
             for k in range(per_house):
                 spawn = int(spawns[k % len(spawns)])
-                ep = _rollout(env, spawn, rng, noise, policy, max_steps)
+                limit = max_steps if policy is None else min(max_steps, 2 * spawn + 10)
+                ep = _rollout(env, spawn, rng, noise, policy, limit, beta)
                 if ep is None:
                     failures += 1
                     continue
@@ -199,7 +202,7 @@ def oracle_episodes(task: str, folders, cache, rng: np.random.Generator, spawns=
     return episodes
 
 
-def _rollout(env, spawn: int, rng, noise: float, policy, max_steps: int):
+def _rollout(env, spawn: int, rng, noise: float, policy, max_steps: int, beta: float = 0.0):
     from mjembodied.nav.planner import PlanningError
 
     STOP = 3
@@ -224,6 +227,8 @@ def _rollout(env, spawn: int, rng, noise: float, policy, max_steps: int):
         idx += 1
         if policy is not None:
             act, state = policy.act(frame, state)
+            if beta > 0 and rng.random() < beta:
+                act = label
         elif label != STOP and noise > 0 and rng.random() < noise:
             act = int(rng.choice([a for a in range(3) if a != label]))
         else:

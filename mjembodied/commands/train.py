@@ -33,6 +33,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--epochs", type=int, help="training epochs (default: per model)")
     parser.add_argument("--pretrain-epochs", type=int, default=4, help="encoder pre-training epochs")
     parser.add_argument("--pretrain-views", type=int, default=60, help="pre-training views per house")
+    parser.add_argument("--dagger-rounds", type=int, default=0,
+                        help="navigators: DAgger rounds after behaviour cloning (default 0)")
+    parser.add_argument("--dagger-houses", type=int, default=20, help="training houses per DAgger round")
     parser.add_argument("--seed", type=int, default=0, help="seed for every random choice")
     parser.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
 
@@ -52,7 +55,8 @@ def run(args) -> int:
     pipe = Pipeline(args.data or f"{args.out}/data", train_houses=args.train_houses,
                     val_houses=args.val_houses, seed=args.seed,
                     pretrain_epochs=args.pretrain_epochs, pretrain_views=args.pretrain_views)
-    result = pipe.train(args.model, args.out, epochs=args.epochs)
+    result = pipe.train(args.model, args.out, epochs=args.epochs, dagger_rounds=args.dagger_rounds,
+                        dagger_houses=args.dagger_houses)
     result["args"] = {k: v for k, v in vars(args).items() if not k.startswith("_")}
     write_json(f"{args.out}/train.json", result)
     print(f"wrote {result['checkpoint']}  ({', '.join(f'{k}={v:.3f}' for k, v in result['val'].items())})")

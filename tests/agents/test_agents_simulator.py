@@ -63,6 +63,16 @@ def test_oracle_episodes_train_act_and_answer(folder, tmp_path):
     qa.encoder.load_state_dict(enc)
     train_answerer(qa, data, data, epochs=3, log=lambda *a: None)
 
+    # DAgger: the learner drives, the closed-loop oracle labels; the sets merge
+    cache2 = FeatureCache.from_state_dicts({"eqa_cnn": enc})
+    dag = simdata.oracle_episodes("eqa", [folder], cache2, np.random.default_rng(2), spawns=(4,),
+                                  per_house=1, policy=nav, beta=0.0, log=lambda *a: None)
+    assert len(dag) == 1 and len(dag[0]["labels"]) == dag[0]["length"] <= 2 * 4 + 10
+    both = data.merged(EpisodeSet(cache2.tensors(), dag))
+    assert len(both) == len(data) + 1
+    last = both.episodes[-1]
+    assert torch.equal(both.feats["eqa_cnn"][last["start"]], cache2.tensors()["eqa_cnn"][0])
+
     path = save_checkpoint(tmp_path / "pacman.pt", nav.eval())
     nav2, _ = load_checkpoint(path, kind="navigator")
     from mjembodied.env import load
