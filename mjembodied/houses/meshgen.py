@@ -6,9 +6,10 @@ becomes one OBJ file, one texture and one MJCF mesh geom.
 
 UVs are a box projection chosen per face by its dominant normal axis and scaled by one
 length ``scale`` (metres per texture repeat), so every face gets a non-degenerate patch of
-the texture. Vertices are split per face (3 unique vertices per triangle, each carrying its
-face's normal): MuJoCo keeps the per-face normals from the OBJ, so furniture shades with
-hard edges instead of being smoothed across corners.
+the texture. Every triangle corner has its own normal index in the OBJ: corners on box
+edges keep their face's normal (hard edges), corners on curved surfaces (faces within 40°)
+share an averaged normal. MuJoCo keeps the OBJ's per-corner normals and UVs, so furniture
+shades with hard edges instead of being smoothed across corners.
 """
 
 from __future__ import annotations
@@ -76,20 +77,58 @@ def _orient(m: trimesh.Trimesh, center, axis: str) -> trimesh.Trimesh:
     return m
 
 
+SMOOTH_ANGLE = 40.0  # degrees: faces meeting at a smaller angle share a smoothed normal
+
+
+def corner_normals(mesh: trimesh.Trimesh, max_angle: float = SMOOTH_ANGLE):
+    """(F, 3) unit face normals and (F, 3, 3) per-corner normals of ``mesh``.
+
+    A corner's normal averages the normals of the faces around its vertex that lie within
+    ``max_angle`` of the corner's own face: curved surfaces (cylinder sides, spheres) shade
+    smoothly while box edges and cylinder rims stay hard.
+    """
+    tri = mesh.vertices[mesh.faces]
+    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    norm = np.linalg.norm(n, axis=1, keepdims=True)
+    fn = n / np.maximum(norm, 1e-12)
+    F = len(mesh.faces)
+    cos_t = np.cos(np.deg2rad(max_angle))
+    out = np.repeat(fn[:, None, :], 3, axis=1).copy()
+    verts = mesh.faces.ravel()
+    faces_of = np.repeat(np.arange(F), 3)
+    order = np.argsort(verts, kind="stable")
+    v_sorted, f_sorted = verts[order], faces_of[order]
+    starts = np.flatnonzero(np.r_[True, v_sorted[1:] != v_sorted[:-1]])
+    ends = np.r_[starts[1:], len(v_sorted)]
+    for a, b in zip(starts, ends):
+        inc = f_sorted[a:b]
+        if len(inc) < 2:
+            continue
+        m = fn[inc]
+        close = (m @ m.T) > cos_t           # (k, k): face i accepts face j
+        avg = close.astype(float) @ m
+        avg /= np.maximum(np.linalg.norm(avg, axis=1, keepdims=True), 1e-12)
+        k = np.argmax(mesh.faces[inc] == v_sorted[a], axis=1)
+        out[inc, k] = avg
+    return fn, out, norm[:, 0] > 1e-12
+
+
 def flat_uv_mesh(parts, scale: float, uv_offset=(0.0, 0.0)):
     """Concatenate ``parts`` into split-vertex arrays.
 
-    Returns ``(verts (3F, 3) float64, normals (F, 3) float64, uvs (3F, 2) float64)``; triangle
-    ``f`` uses vertices ``3f, 3f+1, 3f+2`` and normal ``f``.
+    Returns ``(verts (3F, 3), normals (3F, 3), uvs (3F, 2))`` float64: triangle ``f`` uses
+    corners ``3f, 3f+1, 3f+2``. Normals are per corner (see :func:`corner_normals`; never
+    smoothed across parts), UVs a box projection by the face's dominant normal axis.
     """
     if not parts:
         raise ValueError("a mesh slot needs at least one part")
-    mesh = trimesh.util.concatenate(list(parts))
-    tri = mesh.vertices[mesh.faces]  # (F, 3, 3)
-    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    norm = np.linalg.norm(n, axis=1, keepdims=True)
-    keep = norm[:, 0] > 1e-12
-    tri, n = tri[keep], n[keep] / norm[keep]
+    tris, norms, faces_n = [], [], []
+    for part in parts:
+        fn, cn, keep = corner_normals(part)
+        tris.append(part.vertices[part.faces][keep])
+        norms.append(cn[keep])
+        faces_n.append(fn[keep])
+    tri, cn, n = np.concatenate(tris), np.concatenate(norms), np.concatenate(faces_n)
     axis = np.argmax(np.abs(n), axis=1)
     # (u, v) axes per dominant normal axis: x-facing -> (y, z), y-facing -> (x, z), z-facing -> (x, y)
     uaxis = np.array([1, 0, 0])[axis]
@@ -98,7 +137,7 @@ def flat_uv_mesh(parts, scale: float, uv_offset=(0.0, 0.0)):
     u = tri[f[:, None], np.arange(3)[None], uaxis[:, None]]
     v = tri[f[:, None], np.arange(3)[None], vaxis[:, None]]
     uv = np.stack([u / scale + uv_offset[0], v / scale + uv_offset[1]], -1)
-    return tri.reshape(-1, 3), n, uv.reshape(-1, 2)
+    return tri.reshape(-1, 3), cn.reshape(-1, 3), uv.reshape(-1, 2)
 
 
 def _unique(rows: np.ndarray):
@@ -122,15 +161,16 @@ def obj_text(verts, normals, uvs, name: str) -> str:
     pv, pi = _unique(verts)
     tv, ti = _unique(uvs)
     nv, ni = _unique(normals)
+    ni = ni.reshape(-1, 3) + 1
     buf = io.StringIO()
     buf.write(f"# mjembodied house mesh {name}\no {name}\n")
     buf.writelines(f"v {x:.4f} {y:.4f} {z:.4f}\n" for x, y, z in pv)
     buf.writelines(f"vt {u:.4f} {v:.4f}\n" for u, v in tv)
     buf.writelines(f"vn {x:.4f} {y:.4f} {z:.4f}\n" for x, y, z in nv)
     pi, ti = pi.reshape(-1, 3) + 1, ti.reshape(-1, 3) + 1
-    for f in range(len(normals)):
-        n = ni[f] + 1
+    for f in range(len(pi)):
         a, b, c = pi[f]
         ta, tb, tc_ = ti[f]
-        buf.write(f"f {a}/{ta}/{n} {b}/{tb}/{n} {c}/{tc_}/{n}\n")
+        na, nb, nc = ni[f]
+        buf.write(f"f {a}/{ta}/{na} {b}/{tb}/{nb} {c}/{tc_}/{nc}\n")
     return buf.getvalue()

@@ -53,45 +53,53 @@ def _yaw_quat(yaw_deg: float) -> list[float]:
 
 
 def room_camera(placer):
-    """(name, room id, position, yaw) of a viewpoint 1 m up at a free spot facing the room's objects."""
+    """(name, room id, position, yaw) of a viewpoint 1 m up at a free spot facing the room's objects.
+
+    Candidates lie on a 0.2 m grid at least 0.45 m (else 0.35 m) from every floor footprint
+    and wall; the yaw points at the mean of the object centres. The chosen spot sees the most
+    objects (centre inside a 54° cone, top inside the 60° vertical field of view), then is
+    the farthest from that mean (a wide view across the room).
+    """
+    from scipy import ndimage
     room = placer.room
     x0, y0, x1, y1 = placer.inner
     occ = placer.occupancy()
-    from scipy import ndimage
-    r = int(np.ceil((ROBOT_RADIUS + 0.1) / CELL))
-    yy, xx = np.mgrid[-r:r + 1, -r:r + 1]
-    pad = np.pad(occ, 1, constant_values=True)
-    free = ~ndimage.binary_dilation(pad, structure=(xx ** 2 + yy ** 2) <= r * r)[1:-1, 1:-1]
-    targets = [((o.bbox[0] + o.bbox[1]) / 2)[:2] for o in placer.objects]
+    clear = ndimage.distance_transform_edt(np.pad(~occ, 1, constant_values=False))[1:-1, 1:-1] * CELL
+    boxes = [o.bbox for o in placer.objects]
+    tan_half = np.tan(np.deg2rad(CAMERA_FOVY / 2))
     best, best_key = None, None
     step = max(1, int(0.2 / CELL))
-    for i in range(0, occ.shape[0], step):
-        for j in range(0, occ.shape[1], step):
-            if not free[i, j]:
-                continue
-            p = np.array([x0 + (i + 0.5) * CELL, y0 + (j + 0.5) * CELL])
-            if targets:
-                c = np.mean(targets, axis=0)
-                yaw = float(np.degrees(np.arctan2(c[1] - p[1], c[0] - p[0])))
+    for min_clear in (0.45, ROBOT_RADIUS + 0.1):
+        for i in range(0, occ.shape[0], step):
+            for j in range(0, occ.shape[1], step):
+                if clear[i, j] < min_clear:
+                    continue
+                p = np.array([x0 + (i + 0.5) * CELL, y0 + (j + 0.5) * CELL])
+                if boxes:
+                    c = np.mean([(b[0, :2] + b[1, :2]) / 2 for b in boxes], axis=0)
+                else:
+                    c = np.array([(x0 + x1) / 2, (y0 + y1) / 2])
+                v = c - p
+                yaw = float(np.degrees(np.arctan2(v[1], v[0]))) if np.hypot(*v) > 1e-6 else 0.0
                 seen = 0
-                for t in targets:
-                    v = t - p
-                    dist = float(np.hypot(*v))
-                    ang = np.degrees(np.arctan2(v[1], v[0])) - yaw
+                for b in boxes:
+                    centre = (b[0, :2] + b[1, :2]) / 2
+                    near = np.clip(p, b[0, :2], b[1, :2])
+                    d = float(np.hypot(*(near - p)))
+                    ang = np.degrees(np.arctan2(*(centre - p)[::-1])) - yaw
                     ang = (ang + 180) % 360 - 180
-                    seen += dist > 0.6 and abs(ang) < CAMERA_FOVY / 2 - 3
-                key = (seen, float(np.hypot(*(c - p))))
-            else:
-                c = np.array([(x0 + x1) / 2, (y0 + y1) / 2])
-                yaw = float(np.degrees(np.arctan2(c[1] - p[1], c[0] - p[0]))) if np.any(c != p) else 0.0
-                key = (0, float(np.hypot(*(c - p))))
-            if best_key is None or key > best_key:
-                best, best_key = (p, yaw), key
+                    top_ok = b[1, 2] >= CAMERA_HEIGHT or d * tan_half > CAMERA_HEIGHT - b[1, 2]
+                    seen += abs(ang) < CAMERA_FOVY / 2 - 3 and top_ok
+                key = (seen, float(np.hypot(*v)))
+                if best_key is None or key > best_key:
+                    best, best_key = (p, yaw), key
+        if best is not None:
+            break
     if best is None:  # cannot happen: the walkway check keeps free space
         best = (np.array([(x0 + x1) / 2, (y0 + y1) / 2]), 0.0)
     p, yaw = best
-    yaw = int(round(yaw))
-    return (f"{room.id}.view", room.id, (round(float(p[0]), 3), round(float(p[1]), 3), CAMERA_HEIGHT), yaw)
+    return (f"{room.id}.view", room.id, (round(float(p[0]), 3), round(float(p[1]), 3), CAMERA_HEIGHT),
+            int(round(yaw)))
 
 
 def _camera_xml(name, pos, yaw) -> str:

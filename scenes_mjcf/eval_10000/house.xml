@@ -341,6 +341,6 @@
     </body>
     <camera name="room_0.view" pos="2.885 1.685 1" xyaxes="-0.10453 0.99452 0 0 0 1" fovy="60"/>
     <camera name="room_1.view" pos="2.885 5.535 1" xyaxes="-0.55919 0.82904 0 0 0 1" fovy="60"/>
-    <camera name="room_2.view" pos="3.835 5.685 1" xyaxes="-0.93358 -0.35837 0 0 0 1" fovy="60"/>
+    <camera name="room_2.view" pos="3.835 5.485 1" xyaxes="-0.9205 -0.39073 0 0 0 1" fovy="60"/>
   </worldbody>
 </mujoco>

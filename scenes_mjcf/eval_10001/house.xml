@@ -426,8 +426,8 @@
       <geom name="table_lamp_0.accent" type="mesh" mesh="table_lamp_0.accent" material="table_lamp_0.accent" contype="0" conaffinity="0" group="0"/>
       <geom name="table_lamp_0.collision" type="box" pos="0 0 0.245" size="0.1405 0.1405 0.245" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
     </body>
-    <camera name="room_0.view" pos="3.085 4.485 1" xyaxes="-0.80902 0.58779 0 0 0 1" fovy="60"/>
-    <camera name="room_1.view" pos="3.085 5.485 1" xyaxes="0.27564 0.96126 0 0 0 1" fovy="60"/>
+    <camera name="room_0.view" pos="2.885 4.485 1" xyaxes="-0.83867 0.54464 0 0 0 1" fovy="60"/>
+    <camera name="room_1.view" pos="2.885 5.485 1" xyaxes="0.30902 0.95106 0 0 0 1" fovy="60"/>
     <camera name="room_2.view" pos="3.985 2.285 1" xyaxes="-0.682 -0.73135 0 0 0 1" fovy="60"/>
     <camera name="room_3.view" pos="3.985 3.335 1" xyaxes="0.64279 -0.76604 0 0 0 1" fovy="60"/>
   </worldbody>

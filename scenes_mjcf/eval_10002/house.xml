@@ -504,9 +504,9 @@
       <geom name="plant_4.collision" type="box" pos="0 0.00174 0.43874" size="0.15188 0.16742 0.43874" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
     </body>
     <camera name="room_0.view" pos="0.485 0.485 1" xyaxes="0.66913 -0.74314 0 0 0 1" fovy="60"/>
-    <camera name="room_1.view" pos="8.835 2.885 1" xyaxes="-0.46947 0.88295 0 0 0 1" fovy="60"/>
+    <camera name="room_1.view" pos="8.635 3.085 1" xyaxes="-0.57358 0.81915 0 0 0 1" fovy="60"/>
     <camera name="room_2.view" pos="9.085 4.035 1" xyaxes="0.08716 0.99619 0 0 0 1" fovy="60"/>
     <camera name="room_3.view" pos="3.485 5.685 1" xyaxes="0.52992 0.84805 0 0 0 1" fovy="60"/>
-    <camera name="room_4.view" pos="5.135 6.685 1" xyaxes="-0.10453 -0.99452 0 0 0 1" fovy="60"/>
+    <camera name="room_4.view" pos="5.335 6.485 1" xyaxes="-0.01745 -0.99985 0 0 0 1" fovy="60"/>
   </worldbody>
 </mujoco>

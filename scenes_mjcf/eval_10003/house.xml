@@ -558,11 +558,11 @@
       <geom name="cup_2.accent" type="mesh" mesh="cup_2.accent" material="cup_2.accent" contype="0" conaffinity="0" group="0"/>
       <geom name="cup_2.collision" type="box" pos="0.011 0 0.0515" size="0.0445 0.03266 0.0515" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
     </body>
-    <camera name="room_0.view" pos="3.885 2.485 1" xyaxes="-0.51504 0.85717 0 0 0 1" fovy="60"/>
+    <camera name="room_0.view" pos="3.685 2.685 1" xyaxes="-0.61566 0.78801 0 0 0 1" fovy="60"/>
     <camera name="room_1.view" pos="5.185 2.685 1" xyaxes="-0.37461 -0.92718 0 0 0 1" fovy="60"/>
-    <camera name="room_2.view" pos="10.085 4.285 1" xyaxes="-0.08716 0.99619 0 0 0 1" fovy="60"/>
-    <camera name="room_3.view" pos="1.085 6.285 1" xyaxes="-0.37461 0.92718 0 0 0 1" fovy="60"/>
-    <camera name="room_4.view" pos="3.285 6.085 1" xyaxes="0.32557 -0.94552 0 0 0 1" fovy="60"/>
+    <camera name="room_2.view" pos="9.885 4.285 1" xyaxes="-0.08716 0.99619 0 0 0 1" fovy="60"/>
+    <camera name="room_3.view" pos="0.885 6.285 1" xyaxes="-0.92718 0.37461 0 0 0 1" fovy="60"/>
+    <camera name="room_4.view" pos="3.485 6.285 1" xyaxes="0.24192 -0.9703 0 0 0 1" fovy="60"/>
     <camera name="room_5.view" pos="7.035 5.285 1" xyaxes="0.40674 -0.91355 0 0 0 1" fovy="60"/>
   </worldbody>
 </mujoco>

@@ -713,7 +713,7 @@
       <geom name="table_lamp_1.accent" type="mesh" mesh="table_lamp_1.accent" material="table_lamp_1.accent" contype="0" conaffinity="0" group="0"/>
       <geom name="table_lamp_1.collision" type="box" pos="0 0 0.2215" size="0.1425 0.1425 0.2215" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
     </body>
-    <camera name="room_0.view" pos="2.285 2.085 1" xyaxes="-0.61566 0.78801 0 0 0 1" fovy="60"/>
+    <camera name="room_0.view" pos="2.085 2.085 1" xyaxes="-0.682 0.73135 0 0 0 1" fovy="60"/>
     <camera name="room_1.view" pos="5.985 0.485 1" xyaxes="0.22495 0.97437 0 0 0 1" fovy="60"/>
     <camera name="room_2.view" pos="11.635 2.085 1" xyaxes="-0.48481 0.87462 0 0 0 1" fovy="60"/>
     <camera name="room_3.view" pos="11.685 3.885 1" xyaxes="-0.08716 0.99619 0 0 0 1" fovy="60"/>

@@ -165,7 +165,7 @@ def check_connected(b) -> None:
     assert ok, f"{b}: {msg}"
 
 
-def room_views(b, size=96, directions=6):
+def room_views(b, size=160, directions=6):
     """Room id -> (set of object ids seen in a 360° sweep, rgb/seg from the room camera)."""
     model, data = b.model, b.data
     geom_owner = {}
