@@ -135,8 +135,10 @@ class ProxyRenderer:
         npix = h * w
         lit_p = (pb.bary[..., None] * lit_c.view(-1, 3, 3)[local]).sum(1)
         lit = torch.zeros(npix, 3, dtype=lit_p.dtype).index_copy(0, pb.pixel, lit_p)
-        uv = torch.zeros(npix, 2)
-        uv[pb.pixel] = _interp.interpolate(geo.uvs, geo.faces, pb).detach()
+        uv_p = _interp.interpolate(geo.uvs, geo.faces, pb)
+        if not uv_p.requires_grad:  # texture coordinates move only with vertex gradients
+            uv_p = uv_p.detach()
+        uv = torch.zeros(npix, 2, dtype=uv_p.dtype).index_copy(0, pb.pixel, uv_p)
         face_slot = geo.vertex_slot[geo.faces[pb.face, 0]]
         tex_id = torch.full((npix,), -1, dtype=torch.int64)
         tex_id[pb.pixel] = geo.slot_texture[face_slot]
@@ -166,7 +168,13 @@ class ProxyRenderer:
                 sampled.append(0.0 * value.sum())
                 continue
             pyr = _tex.build_pyramid(value, self._is_srgb(tid))
-            sampled.append(plan.apply(pyr.texels[:, :3].contiguous()))
+            if gbuffer.uv.requires_grad:  # shape gradients: sample differentiably in uv
+                rows = plan.rows
+                vals = _tex.sample(pyr, gbuffer.uv[rows], gbuffer.lod[rows])[:, :3]
+                sampled.append(torch.zeros(gbuffer.base.shape[0], 3, dtype=vals.dtype)
+                               .index_copy(0, rows, vals))
+            else:
+                sampled.append(plan.apply(pyr.texels[:, :3].contiguous()))
             if keep is None:
                 keep = torch.ones(gbuffer.base.shape[0], 1)
             keep[plan.rows] = 0.0
@@ -233,15 +241,17 @@ class ProxyRenderer:
         tex_id (R,), uv (R, 2), lam (R,) are dense per pixel."""
         base = torch.ones(tex_id.shape[0], 3)
         plans = {}
-        with torch.no_grad():
-            for tid in torch.unique(tex_id).tolist():
-                if tid < 0:
-                    continue
-                idx = torch.nonzero(tex_id == tid).squeeze(1)
-                pyr = self._pyramid(tid)
-                taps, wts = _tex.trilinear_taps(pyr, uv[idx], lam[idx])
-                plan = _tex.SamplingPlan(idx, taps, wts, pyr.texels.shape[0], tex_id.shape[0])
-                plans[tid] = plan
+        for tid in torch.unique(tex_id).tolist():
+            if tid < 0:
+                continue
+            idx = torch.nonzero(tex_id == tid).squeeze(1)
+            pyr = self._pyramid(tid)
+            taps, wts = _tex.trilinear_taps(pyr, uv[idx], lam[idx])
+            plan = _tex.SamplingPlan(idx, taps, wts, pyr.texels.shape[0], tex_id.shape[0])
+            plans[tid] = plan
+            if uv.requires_grad:
+                base = base.index_copy(0, idx, _tex.sample(pyr, uv[idx], lam[idx])[:, :3])
+            else:
                 base[idx] = (plan.matrix @ pyr.texels[:, :3].contiguous())[idx]
         return base, plans
 
