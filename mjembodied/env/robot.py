@@ -14,7 +14,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import math
+
 from dm_control import composer, mjcf
+from dm_control.composer import define
+from dm_control.composer.observation import observable
 
 
 @dataclass(frozen=True)
@@ -88,12 +92,63 @@ def build_robot_mjcf(config: RobotConfig = RobotConfig()) -> mjcf.RootElement:
     return root
 
 
+class RobotObservables(composer.Observables):
+    """The robot's sensors (composer names them ``robot/<name>``; disabled by default — the
+    tasks expose the same readings as ``rgb``, ``depth``, ``segmentation``, ``pose``)."""
+
+    @define.observable
+    def egocentric_rgb(self):
+        return observable.Generic(lambda p: self._entity.render(p, "rgb"))
+
+    @define.observable
+    def egocentric_depth(self):
+        return observable.Generic(lambda p: self._entity.render(p, "depth"))
+
+    @define.observable
+    def egocentric_segmentation(self):
+        return observable.Generic(lambda p: self._entity.render(p, "segmentation"))
+
+    @define.observable
+    def base_pose(self):
+        return observable.Generic(self._entity.pose)
+
+
 class Robot(composer.Entity):
-    """The mobile base as a composer Entity (observables are added by the task)."""
+    """The mobile base as a composer Entity.
+
+    ``render(physics, mode)`` draws the ``ego`` camera with the renderer the task attached
+    (``attach_renderer``, one per compiled Physics); ``pose(physics)`` reads (x, y, yaw).
+    """
 
     def _build(self, config: RobotConfig = RobotConfig()):
         self.config = config
         self._mjcf_root = build_robot_mjcf(config)
+        self._renderer = None
+        self._cam = None
+        self._qadr = None
+
+    def _build_observables(self):
+        return RobotObservables(self)
+
+    def attach_renderer(self, physics, renderer) -> None:
+        self._renderer = renderer
+        self._cam = physics.model.name2id(f"{self._mjcf_root.model}/ego", "camera")
+        self._qadr = [int(physics.model.jnt_qposadr[physics.model.name2id(
+            f"{self._mjcf_root.model}/{n}", "joint")]) for n in ("base_x", "base_y", "base_yaw")]
+
+    def render(self, physics, mode: str = "rgb"):
+        """Egocentric image: rgb uint8 (H, W, 3), depth float32 (H, W) metres, segmentation
+        int32 (H, W) geom ids (-1 background)."""
+        if self._renderer is None:
+            raise RuntimeError("no renderer attached: the robot renders inside a task's environment")
+        return self._renderer.render(physics.data.ptr, self._cam, mode)
+
+    def pose(self, physics):
+        """(x, y, yaw) float64 (3,), yaw wrapped to [-pi, pi)."""
+        import numpy as np
+        q = physics.data.qpos
+        x, y, yaw = (float(q[a]) for a in self._qadr)
+        return np.array([x, y, (yaw + math.pi) % (2 * math.pi) - math.pi])
 
     @property
     def mjcf_model(self):

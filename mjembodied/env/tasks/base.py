@@ -121,7 +121,7 @@ class HouseTask(composer.Task):
         self._renderer.scene.flags[_rnd("mjRND_SHADOW")] = self.shadows
         self._renderer.scene.flags[_rnd("mjRND_REFLECTION")] = False
         self._renderer.scene.flags[_rnd("mjRND_SKYBOX")] = False
-        self._cam = physics.model.name2id("robot/ego", "camera")
+        self._robot.attach_renderer(physics, self._renderer)
         names = ("base_x", "base_y", "base_yaw")
         adr = [int(physics.model.jnt_qposadr[physics.model.name2id(f"robot/{n}", "joint")]) for n in names]
         act = [physics.model.name2id(f"robot/{n}", "actuator") for n in ("forward", "lateral", "yaw")]
@@ -212,16 +212,15 @@ class HouseTask(composer.Task):
 
     def pose(self, physics) -> np.ndarray:
         """(x, y, yaw) float64 (3,), yaw wrapped to [-pi, pi)."""
-        p = self.controller.pose(physics)
-        p[2] = (p[2] + math.pi) % (2 * math.pi) - math.pi
-        return p
+        return self._robot.pose(physics)
 
     def distance(self, xy) -> float:
         """Geodesic distance (m) from ``xy`` to the episode targets' viewing area."""
         return float(self.nav.field(self.episode.targets)(np.asarray(xy, float)[:2]))
 
     def render(self, physics, mode="rgb"):
-        return self._renderer.render(physics.data.ptr, self._cam, mode)
+        """The robot's egocentric view (see :meth:`Robot.render`)."""
+        return self._robot.render(physics, mode)
 
     def close(self) -> None:
         if self._renderer is not None:
