@@ -15,6 +15,7 @@ for pkg, folder in ROOTS.items():
 setup(
     packages=packages,
     package_dir=package_dir,
-    package_data={"mjembodied.scenes_mjcf": ["**/*"], "mjembodied.agents": ["checkpoints/*"]},
+    package_data={"mjembodied.scenes_mjcf": ["**/*"], "mjembodied.agents": ["checkpoints/*"],
+                  "mjembodied.env": ["data/*.json"]},
     include_package_data=True,
 )
