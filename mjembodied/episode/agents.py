@@ -68,19 +68,25 @@ class RandomAgent:
 class ModelAgent:
     """A trained navigator from ``mjembodied.agents`` plus its QA / EVR answerer."""
 
-    def __init__(self, name: str, answerer: str | None = None, n_frames: int = 5):
+    def __init__(self, name: str, answerer: str | None = None, n_frames: int = 5,
+                 navigator_model=None, answerer_model=None):
         from .. import agents as agent_models
         self.name = name
-        self.navigator = agent_models.load(name)
+        self.navigator = navigator_model if navigator_model is not None else agent_models.load(name)
         self._answerer_name = answerer
+        self._answerer_model = answerer_model
         self._models = agent_models
         self.n_frames = n_frames
+        self.answerer = None
 
     def reset(self, env):
         task = env.task
         self._task = task
-        which = self._answerer_name or {"eqa": "qa", "evr": "evr"}.get(task.name)
-        self.answerer = self._models.load(which) if which else None
+        if self._answerer_model is not None:
+            self.answerer = self._answerer_model
+        elif self.answerer is None:
+            which = self._answerer_name or {"eqa": "qa", "evr": "evr"}.get(task.name)
+            self.answerer = self._models.load(which) if which else None
         question = getattr(task.episode, "question", None)
         return {"nav": self.navigator.initial_state(question)}
 

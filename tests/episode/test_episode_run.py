@@ -99,3 +99,19 @@ def test_episode_cli_gif_frames_and_bad_input(tmp_path, capsys):
     assert cli_main(["episode", "--task", "eqa", "--house", HOUSE, "--spawn", "900",
                      "--out", str(out)]) == 2
     assert "lower spawn_steps" in capsys.readouterr().out
+
+
+def test_trained_agent_interface_plugs_in():
+    """A navigator + QA model from mjembodied.agents (untrained here) drive the runner."""
+    agents = pytest.importorskip("mjembodied.agents")
+    from mjembodied.episode.agents import ModelAgent
+    env = load("eqa", house=HOUSE, seed=1, spawn_steps=4, image_size=224, max_steps=6)
+    try:
+        words, labels = env.task.vocabulary.words, env.task.answers
+        agent = ModelAgent("nav-react", navigator_model=agents.build("nav-react", words=words),
+                           answerer_model=agents.build("qa", words=words, labels=labels))
+        r = run_episode(env, agent).record
+    finally:
+        env.close()
+    assert 1 <= r["steps"] <= 6 and r["prediction"] in labels
+    assert all(t["action"] in ("forward", "left", "right", "stop") for t in r["trajectory"][:-1])
