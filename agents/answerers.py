@@ -66,9 +66,9 @@ class _Pooled(EmbodiedModel):
             feats, maps = self.encode(frames, return_layer=return_features)
         else:
             feats, maps = self.encode(frames), None
-        tokens = self.question_tokens(question) if self.uses_question else None
         if self.uses_question and question is None:
             raise ValueError(f"{self.name_for_errors()} needs the question")
+        tokens = self.question_tokens(question) if self.uses_question else None
         out = self.forward_features(feats.unsqueeze(0), tokens)
         return (out, maps) if return_features else out
 

@@ -56,7 +56,10 @@ class EmbodiedModel(nn.Module):
         return self.encoder.feature_maps(as_frames(frames), [layer])[layer]
 
     def question_tokens(self, question) -> torch.Tensor:
-        """A question string (or a ``(L,)`` / ``(B, L)`` id tensor) → ``(B, L)`` int64 ids."""
+        """A question string (or a ``(L,)`` / ``(B, L)`` id tensor) → ``(B, L)`` int64 ids.
+        ``None`` (a task without a question, e.g. EVR) is the empty question."""
+        if question is None:
+            question = ""
         if isinstance(question, str):
             return self.words.encode(question).unsqueeze(0)
         if isinstance(question, (list, tuple)) and question and isinstance(question[0], str):

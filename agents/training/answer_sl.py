@@ -73,4 +73,5 @@ def train_answerer(model, train, val=None, epochs: int = 40, batch: int = 64, lr
         return {"val_acc": accuracy(model, val.episodes, val.feats)}
 
     return train_epochs(model, opt, epoch_fn, epochs, seed, resume_path, desc=f"train {model.config['name']}",
-                        eval_fn=eval_fn if val is not None and len(val) else None, log=log)
+                        eval_fn=eval_fn if val is not None and len(val) else None, log=log,
+                        select="val_acc" if val is not None and len(val) else None)

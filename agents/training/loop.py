@@ -22,11 +22,13 @@ def permutation(n: int, seed: int, epoch: int) -> torch.Tensor:
 
 
 def train_epochs(model, optimizer, epoch_fn, epochs: int, seed: int, resume_path=None,
-                 desc: str = "train", eval_fn=None, log=print) -> list[dict]:
+                 desc: str = "train", eval_fn=None, log=print, select: str | None = None) -> list[dict]:
     """Run ``epoch_fn(epoch) -> dict`` (one pass, returns metrics such as the mean loss) for
     ``epochs`` epochs; ``eval_fn() -> dict`` after each. Returns the per-epoch history.
-    Continues from ``resume_path`` when it holds an unfinished run of the same length."""
-    history, start = [], 0
+    Continues from ``resume_path`` when it holds an unfinished run of the same length.
+    ``select``: a metric of ``eval_fn`` to maximise — the model ends with the weights of the
+    best epoch (model selection on validation houses); ties keep the earlier epoch."""
+    history, start, best = [], 0, None
     resume_path = Path(resume_path) if resume_path else None
     if resume_path and resume_path.is_file():
         blob = torch.load(resume_path, map_location="cpu", weights_only=True)
@@ -34,6 +36,7 @@ def train_epochs(model, optimizer, epoch_fn, epochs: int, seed: int, resume_path
             model.load_state_dict(blob["model"])
             optimizer.load_state_dict(blob["optimizer"])
             history, start = list(blob["history"]), int(blob["epoch"])
+            best = blob.get("best")
             log(f"{desc}: resuming from {resume_path} after epoch {start}/{epochs}")
     bar = tqdm(range(start, epochs), desc=desc, unit="epoch", initial=start, total=epochs, leave=False)
     for epoch in bar:
@@ -47,10 +50,18 @@ def train_epochs(model, optimizer, epoch_fn, epochs: int, seed: int, resume_path
                     stats.update(eval_fn())
         stats["epoch"] = epoch + 1
         history.append({k: float(v) for k, v in stats.items()})
+        if select and select in stats and (best is None or stats[select] > best["score"]):
+            best = {"score": float(stats[select]), "epoch": epoch + 1,
+                    "state": {k: v.detach().clone() for k, v in model.state_dict().items()}}
         bar.set_postfix({k: f"{v:.3f}" for k, v in stats.items() if k != "epoch"})
         if resume_path:
             blob = {"model": model.state_dict(), "optimizer": optimizer.state_dict(),
                     "history": history, "epoch": epoch + 1, "epochs": epochs, "seed": seed}
+            if best is not None:
+                blob["best"] = best
             write_atomic(resume_path, lambda tmp: torch.save(blob, tmp))
     bar.close()
+    if best is not None:
+        model.load_state_dict(best["state"])
+        log(f"{desc}: kept epoch {best['epoch']} ({select} = {best['score']:.4f})")
     return history

@@ -131,7 +131,8 @@ def train_navigator(model, train, val=None, epochs: int = 30, batch: int = 16, l
         return _accuracies(agg, "val")
 
     return train_epochs(model, opt, epoch_fn, epochs, seed, resume_path, desc=f"bc {model.config['name']}",
-                        eval_fn=eval_fn if val is not None and len(val) else None, log=log)
+                        eval_fn=eval_fn if val is not None and len(val) else None, log=log,
+                        select="val_plan_acc" if val is not None and len(val) else None)
 
 
 def _accuracies(agg, prefix):
