@@ -30,6 +30,7 @@ def add_arguments(parser) -> None:
     b.add_argument("--room-texture-size", type=int, default=None, help="px per floor/wall texture (default 128)")
     b.add_argument("--shadowsize", type=int, default=None, help="shadow map size (default 0: off)")
     b.add_argument("--offsamples", type=int, default=None, help="offscreen MSAA samples (default 0: off)")
+    b.add_argument("--max-lights", type=int, default=None, help="rooms with a spot light, 0..7 (default 6)")
     b.add_argument("--cast-shadows", action="store_true", help="ceiling lights cast shadows")
     b.add_argument("--no-ceiling", action="store_true", help="leave the ceilings out")
     s = sub.add_parser("show", help="write an overview PNG of a house folder")
@@ -40,7 +41,7 @@ def add_arguments(parser) -> None:
 def _options(args) -> dict:
     opts = {}
     for key in ("n_rooms", "ceiling_height", "object_texture_size", "room_texture_size",
-                "shadowsize", "offsamples"):
+                "shadowsize", "offsamples", "max_lights"):
         v = getattr(args, key)
         if v is not None:
             opts[key] = v

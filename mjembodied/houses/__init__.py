@@ -37,12 +37,16 @@ Stable facts for code built on the houses (robot tasks, navigation, proxy render
   textures too), light ``<room>.light``, camera ``<room>.view`` (1 m high, fovy 60, facing
   most of the room's objects). Names never contain "/" (dm_control's separator).
 * Rendering features used (what the proxy renderer must reproduce): mesh geoms with one 2D
-  texture each via a material (specular = shininess = reflectance = 0), per-face normals
-  (hard edges; OBJ files carry per-corner normal and UV indices), UVs that wrap (tiling);
+  texture each via a material (specular = shininess = reflectance = 0), per-corner normals
+  (hard box edges, smooth curved parts; the OBJ files carry per-corner normal and UV
+  indices, which MuJoCo keeps), UVs that wrap (tiling);
   one spot light per room pointing down (cutoff 75°, exponent 1, attenuation 1 0 0.04, no
   specular; at most ``max_lights`` = 6 rooms, the largest, because the classic renderer
-  draws only 8 OpenGL lights including the headlight) plus MuJoCo's headlight; a few untextured emissive lamp discs on the ceilings;
-  invisible group-3 collision geoms. No skybox, no reflectance, no shadows by default.
+  draws only 8 OpenGL lights including the headlight) plus MuJoCo's headlight; one
+  untextured emissive lamp box (``<room>.lamp``) under each ceiling; invisible group-3
+  collision geoms. No skybox, no reflectance, no shadows by default. MuJoCo re-frames every
+  mesh at its centroid and principal axes (``geom_pos``/``geom_quat`` compensate), so use
+  ``data.geom_xpos``/``geom_xmat`` with ``model.mesh_vert``/``mesh_normal``, not the OBJ frame.
 * ``house.json``: ``rooms`` [{id, type, polygon (4 corners of the wall centre-line
   rectangle, CCW), doors [{id, to, center, width, axis}]}]; ``objects`` [{id, category,
   color (palette name), room, pos (world position of the body: the base centre), bbox

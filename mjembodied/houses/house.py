@@ -177,7 +177,10 @@ def generate(seed: int, **options) -> House:
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValueError(f"seed must be a non-negative int, got {seed!r}")
     seed = int(seed)
-    opt = options.pop("options", None) or HouseOptions.make(**options)
+    opt = options.pop("options", None)
+    if opt is not None and options:
+        raise ValueError("pass either options=HouseOptions(...) or keyword options, not both")
+    opt = opt if opt is not None else HouseOptions.make(**options)
     rng = np.random.default_rng(np.random.SeedSequence([seed, _crc(opt.digest())]))
     n = opt.n_rooms if opt.n_rooms is not None else int(rng.integers(3, 9))
     types = floorplan.room_types(rng, n)

@@ -163,8 +163,8 @@ def build_xml(house) -> str:
                          f'size="{_f(s)}" {col}/>\n')
             k += 1
         if opt.ceiling:
-            lines.append(f'      <geom name="{room.id}.lamp" type="cylinder" pos="{_f([cx, cy, H - 0.01])}" '
-                         f'size="0.18 0.01" material="lamp" {vis}/>\n')
+            lines.append(f'      <geom name="{room.id}.lamp" type="box" pos="{_f([cx, cy, H - 0.01])}" '
+                         f'size="0.18 0.18 0.01" material="lamp" {vis}/>\n')
         shadow = "true" if opt.cast_shadows else "false"
         if room.id in lit:
             lines.append(f'      <light name="{room.id}.light" pos="{_f([cx, cy, H - 0.05])}" dir="0 0 -1" '

@@ -191,7 +191,7 @@
       <geom name="room_0.wall2" type="box" pos="0.03 1.425 1.3" size="0.03 1.425 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
       <geom name="room_0.wall3" type="box" pos="3.32 0.3825 1.3" size="0.03 0.3825 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
       <geom name="room_0.wall4" type="box" pos="3.32 2.2825 1.3" size="0.03 0.5675 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_0.lamp" type="cylinder" pos="1.675 1.425 2.59" size="0.18 0.01" material="lamp" contype="0" conaffinity="0" group="0"/>
+      <geom name="room_0.lamp" type="box" pos="1.675 1.425 2.59" size="0.18 0.18 0.01" material="lamp" contype="0" conaffinity="0" group="0"/>
       <light name="room_0.light" pos="1.675 1.425 2.55" dir="0 0 -1" directional="false" castshadow="false" cutoff="75" exponent="1" attenuation="1 0 0.04" diffuse="0.55 0.55 0.55" ambient="0.06 0.06 0.06" specular="0 0 0"/>
     </body>
     <body name="room_1">
@@ -203,7 +203,7 @@
       <geom name="room_1.wall2" type="box" pos="0.03 4.475 1.3" size="0.03 1.625 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
       <geom name="room_1.wall3" type="box" pos="3.32 3.1225 1.3" size="0.03 0.2725 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
       <geom name="room_1.wall4" type="box" pos="3.32 5.2225 1.3" size="0.03 0.8775 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_1.lamp" type="cylinder" pos="1.675 4.475 2.59" size="0.18 0.01" material="lamp" contype="0" conaffinity="0" group="0"/>
+      <geom name="room_1.lamp" type="box" pos="1.675 4.475 2.59" size="0.18 0.18 0.01" material="lamp" contype="0" conaffinity="0" group="0"/>
       <light name="room_1.light" pos="1.675 4.475 2.55" dir="0 0 -1" directional="false" castshadow="false" cutoff="75" exponent="1" attenuation="1 0 0.04" diffuse="0.55 0.55 0.55" ambient="0.06 0.06 0.06" specular="0 0 0"/>
     </body>
     <body name="room_2">
@@ -216,7 +216,7 @@
       <geom name="room_2.wall3" type="box" pos="3.38 2.555 1.3" size="0.03 0.84 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
       <geom name="room_2.wall4" type="box" pos="3.38 5.2225 1.3" size="0.03 0.8775 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
       <geom name="room_2.wall5" type="box" pos="6.12 3.05 1.3" size="0.03 3.05 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_2.lamp" type="cylinder" pos="4.75 3.05 2.59" size="0.18 0.01" material="lamp" contype="0" conaffinity="0" group="0"/>
+      <geom name="room_2.lamp" type="box" pos="4.75 3.05 2.59" size="0.18 0.18 0.01" material="lamp" contype="0" conaffinity="0" group="0"/>
       <light name="room_2.light" pos="4.75 3.05 2.55" dir="0 0 -1" directional="false" castshadow="false" cutoff="75" exponent="1" attenuation="1 0 0.04" diffuse="0.55 0.55 0.55" ambient="0.06 0.06 0.06" specular="0 0 0"/>
     </body>
     <body name="fridge_0" pos="1.6537 2.4445 0" quat="0 0 0 1">

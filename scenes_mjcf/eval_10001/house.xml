@@ -237,7 +237,7 @@
       <geom name="room_0.wall3" type="box" pos="3.47 0.7475 1.3" size="0.03 0.7475 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
       <geom name="room_0.wall4" type="box" pos="3.47 2.96 1.3" size="0.03 0.515 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
       <geom name="room_0.wall5" type="box" pos="3.47 4.7125 1.3" size="0.03 0.2875 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_0.lamp" type="cylinder" pos="1.75 2.5 2.59" size="0.18 0.01" material="lamp" contype="0" conaffinity="0" group="0"/>
+      <geom name="room_0.lamp" type="box" pos="1.75 2.5 2.59" size="0.18 0.18 0.01" material="lamp" contype="0" conaffinity="0" group="0"/>
       <light name="room_0.light" pos="1.75 2.5 2.55" dir="0 0 -1" directional="false" castshadow="false" cutoff="75" exponent="1" attenuation="1 0 0.04" diffuse="0.55 0.55 0.55" ambient="0.06 0.06 0.06" specular="0 0 0"/>
     </body>
     <body name="room_1">
@@ -249,7 +249,7 @@
       <geom name="room_1.wall2" type="box" pos="0.03 5.95 1.3" size="0.03 0.95 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
       <geom name="room_1.wall3" type="box" pos="3.47 5.1875 1.3" size="0.03 0.1875 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
       <geom name="room_1.wall4" type="box" pos="3.47 6.6125 1.3" size="0.03 0.2875 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_1.lamp" type="cylinder" pos="1.75 5.95 2.59" size="0.18 0.01" material="lamp" contype="0" conaffinity="0" group="0"/>
+      <geom name="room_1.lamp" type="box" pos="1.75 5.95 2.59" size="0.18 0.18 0.01" material="lamp" contype="0" conaffinity="0" group="0"/>
       <light name="room_1.light" pos="1.75 5.95 2.55" dir="0 0 -1" directional="false" castshadow="false" cutoff="75" exponent="1" attenuation="1 0 0.04" diffuse="0.55 0.55 0.55" ambient="0.06 0.06 0.06" specular="0 0 0"/>
     </body>
     <body name="room_2">
@@ -261,7 +261,7 @@
       <geom name="room_2.wall2" type="box" pos="3.53 0.7475 1.3" size="0.03 0.7475 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
       <geom name="room_2.wall3" type="box" pos="3.53 2.6475 1.3" size="0.03 0.2025 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
       <geom name="room_2.wall4" type="box" pos="7.07 1.425 1.3" size="0.03 1.425 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_2.lamp" type="cylinder" pos="5.3 1.425 2.59" size="0.18 0.01" material="lamp" contype="0" conaffinity="0" group="0"/>
+      <geom name="room_2.lamp" type="box" pos="5.3 1.425 2.59" size="0.18 0.18 0.01" material="lamp" contype="0" conaffinity="0" group="0"/>
       <light name="room_2.light" pos="5.3 1.425 2.55" dir="0 0 -1" directional="false" castshadow="false" cutoff="75" exponent="1" attenuation="1 0 0.04" diffuse="0.55 0.55 0.55" ambient="0.06 0.06 0.06" specular="0 0 0"/>
     </body>
     <body name="room_3">
@@ -274,7 +274,7 @@
       <geom name="room_3.wall3" type="box" pos="3.53 4.9 1.3" size="0.03 0.475 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
       <geom name="room_3.wall4" type="box" pos="3.53 6.6125 1.3" size="0.03 0.2875 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
       <geom name="room_3.wall5" type="box" pos="7.07 4.875 1.3" size="0.03 2.025 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_3.lamp" type="cylinder" pos="5.3 4.875 2.59" size="0.18 0.01" material="lamp" contype="0" conaffinity="0" group="0"/>
+      <geom name="room_3.lamp" type="box" pos="5.3 4.875 2.59" size="0.18 0.18 0.01" material="lamp" contype="0" conaffinity="0" group="0"/>
       <light name="room_3.light" pos="5.3 4.875 2.55" dir="0 0 -1" directional="false" castshadow="false" cutoff="75" exponent="1" attenuation="1 0 0.04" diffuse="0.55 0.55 0.55" ambient="0.06 0.06 0.06" specular="0 0 0"/>
     </body>
     <body name="sofa_0" pos="0.522 3.2882 0" quat="-0.70711 0 0 0.70711">

@@ -275,7 +275,7 @@
       <geom name="room_0.wall2" type="box" pos="3.43 3.52 1.3" size="0.72 0.03 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
       <geom name="room_0.wall3" type="box" pos="0.03 1.775 1.3" size="0.03 1.775 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
       <geom name="room_0.wall4" type="box" pos="4.12 1.775 1.3" size="0.03 1.775 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_0.lamp" type="cylinder" pos="2.075 1.775 2.59" size="0.18 0.01" material="lamp" contype="0" conaffinity="0" group="0"/>
+      <geom name="room_0.lamp" type="box" pos="2.075 1.775 2.59" size="0.18 0.18 0.01" material="lamp" contype="0" conaffinity="0" group="0"/>
       <light name="room_0.light" pos="2.075 1.775 2.55" dir="0 0 -1" directional="false" castshadow="false" cutoff="75" exponent="1" attenuation="1 0 0.04" diffuse="0.55 0.55 0.55" ambient="0.06 0.06 0.06" specular="0 0 0"/>
     </body>
     <body name="room_1">
@@ -287,7 +287,7 @@
       <geom name="room_1.wall2" type="box" pos="8.4525 3.52 1.3" size="1.0975 0.03 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
       <geom name="room_1.wall3" type="box" pos="4.18 1.775 1.3" size="0.03 1.775 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
       <geom name="room_1.wall4" type="box" pos="9.52 1.775 1.3" size="0.03 1.775 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_1.lamp" type="cylinder" pos="6.85 1.775 2.59" size="0.18 0.01" material="lamp" contype="0" conaffinity="0" group="0"/>
+      <geom name="room_1.lamp" type="box" pos="6.85 1.775 2.59" size="0.18 0.18 0.01" material="lamp" contype="0" conaffinity="0" group="0"/>
       <light name="room_1.light" pos="6.85 1.775 2.55" dir="0 0 -1" directional="false" castshadow="false" cutoff="75" exponent="1" attenuation="1 0 0.04" diffuse="0.55 0.55 0.55" ambient="0.06 0.06 0.06" specular="0 0 0"/>
     </body>
     <body name="room_2">
@@ -302,7 +302,7 @@
       <geom name="room_2.wall5" type="box" pos="7.825 5.17 1.3" size="1.725 0.03 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
       <geom name="room_2.wall6" type="box" pos="0.03 4.375 1.3" size="0.03 0.825 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
       <geom name="room_2.wall7" type="box" pos="9.52 4.375 1.3" size="0.03 0.825 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_2.lamp" type="cylinder" pos="4.775 4.375 2.59" size="0.18 0.01" material="lamp" contype="0" conaffinity="0" group="0"/>
+      <geom name="room_2.lamp" type="box" pos="4.775 4.375 2.59" size="0.18 0.18 0.01" material="lamp" contype="0" conaffinity="0" group="0"/>
       <light name="room_2.light" pos="4.775 4.375 2.55" dir="0 0 -1" directional="false" castshadow="false" cutoff="75" exponent="1" attenuation="1 0 0.04" diffuse="0.55 0.55 0.55" ambient="0.06 0.06 0.06" specular="0 0 0"/>
     </body>
     <body name="room_3">
@@ -314,7 +314,7 @@
       <geom name="room_3.wall2" type="box" pos="2.025 7.77 1.3" size="2.025 0.03 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
       <geom name="room_3.wall3" type="box" pos="0.03 6.5 1.3" size="0.03 1.3 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
       <geom name="room_3.wall4" type="box" pos="4.02 6.5 1.3" size="0.03 1.3 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_3.lamp" type="cylinder" pos="2.025 6.5 2.59" size="0.18 0.01" material="lamp" contype="0" conaffinity="0" group="0"/>
+      <geom name="room_3.lamp" type="box" pos="2.025 6.5 2.59" size="0.18 0.18 0.01" material="lamp" contype="0" conaffinity="0" group="0"/>
       <light name="room_3.light" pos="2.025 6.5 2.55" dir="0 0 -1" directional="false" castshadow="false" cutoff="75" exponent="1" attenuation="1 0 0.04" diffuse="0.55 0.55 0.55" ambient="0.06 0.06 0.06" specular="0 0 0"/>
     </body>
     <body name="room_4">
@@ -326,7 +326,7 @@
       <geom name="room_4.wall2" type="box" pos="6.8 7.77 1.3" size="2.75 0.03 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
       <geom name="room_4.wall3" type="box" pos="4.08 6.5 1.3" size="0.03 1.3 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
       <geom name="room_4.wall4" type="box" pos="9.52 6.5 1.3" size="0.03 1.3 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_4.lamp" type="cylinder" pos="6.8 6.5 2.59" size="0.18 0.01" material="lamp" contype="0" conaffinity="0" group="0"/>
+      <geom name="room_4.lamp" type="box" pos="6.8 6.5 2.59" size="0.18 0.18 0.01" material="lamp" contype="0" conaffinity="0" group="0"/>
       <light name="room_4.light" pos="6.8 6.5 2.55" dir="0 0 -1" directional="false" castshadow="false" cutoff="75" exponent="1" attenuation="1 0 0.04" diffuse="0.55 0.55 0.55" ambient="0.06 0.06 0.06" specular="0 0 0"/>
     </body>
     <body name="bed_0" pos="3.057 1.2416 0" quat="0.70711 0 0 0.70711">

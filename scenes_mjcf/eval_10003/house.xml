@@ -302,7 +302,7 @@
       <geom name="room_0.wall2" type="box" pos="3.3175 3.17 1.3" size="0.9825 0.03 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
       <geom name="room_0.wall3" type="box" pos="0.03 1.6 1.3" size="0.03 1.6 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
       <geom name="room_0.wall4" type="box" pos="4.27 1.6 1.3" size="0.03 1.6 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_0.lamp" type="cylinder" pos="2.15 1.6 2.59" size="0.18 0.01" material="lamp" contype="0" conaffinity="0" group="0"/>
+      <geom name="room_0.lamp" type="box" pos="2.15 1.6 2.59" size="0.18 0.18 0.01" material="lamp" contype="0" conaffinity="0" group="0"/>
       <light name="room_0.light" pos="2.15 1.6 2.55" dir="0 0 -1" directional="false" castshadow="false" cutoff="75" exponent="1" attenuation="1 0 0.04" diffuse="0.55 0.55 0.55" ambient="0.06 0.06 0.06" specular="0 0 0"/>
     </body>
     <body name="room_1">
@@ -314,7 +314,7 @@
       <geom name="room_1.wall2" type="box" pos="10.04 3.17 1.3" size="0.46 0.03 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
       <geom name="room_1.wall3" type="box" pos="4.33 1.6 1.3" size="0.03 1.6 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
       <geom name="room_1.wall4" type="box" pos="10.47 1.6 1.3" size="0.03 1.6 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_1.lamp" type="cylinder" pos="7.4 1.6 2.59" size="0.18 0.01" material="lamp" contype="0" conaffinity="0" group="0"/>
+      <geom name="room_1.lamp" type="box" pos="7.4 1.6 2.59" size="0.18 0.18 0.01" material="lamp" contype="0" conaffinity="0" group="0"/>
       <light name="room_1.light" pos="7.4 1.6 2.55" dir="0 0 -1" directional="false" castshadow="false" cutoff="75" exponent="1" attenuation="1 0 0.04" diffuse="0.55 0.55 0.55" ambient="0.06 0.06 0.06" specular="0 0 0"/>
     </body>
     <body name="room_2">
@@ -330,7 +330,7 @@
       <geom name="room_2.wall6" type="box" pos="9.23 4.77 1.3" size="1.27 0.03 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
       <geom name="room_2.wall7" type="box" pos="0.03 4 1.3" size="0.03 0.8 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
       <geom name="room_2.wall8" type="box" pos="10.47 4 1.3" size="0.03 0.8 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_2.lamp" type="cylinder" pos="5.25 4 2.59" size="0.18 0.01" material="lamp" contype="0" conaffinity="0" group="0"/>
+      <geom name="room_2.lamp" type="box" pos="5.25 4 2.59" size="0.18 0.18 0.01" material="lamp" contype="0" conaffinity="0" group="0"/>
       <light name="room_2.light" pos="5.25 4 2.55" dir="0 0 -1" directional="false" castshadow="false" cutoff="75" exponent="1" attenuation="1 0 0.04" diffuse="0.55 0.55 0.55" ambient="0.06 0.06 0.06" specular="0 0 0"/>
     </body>
     <body name="room_3">
@@ -342,7 +342,7 @@
       <geom name="room_3.wall2" type="box" pos="1.1 7.67 1.3" size="1.1 0.03 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
       <geom name="room_3.wall3" type="box" pos="0.03 6.25 1.3" size="0.03 1.45 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
       <geom name="room_3.wall4" type="box" pos="2.17 6.25 1.3" size="0.03 1.45 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_3.lamp" type="cylinder" pos="1.1 6.25 2.59" size="0.18 0.01" material="lamp" contype="0" conaffinity="0" group="0"/>
+      <geom name="room_3.lamp" type="box" pos="1.1 6.25 2.59" size="0.18 0.18 0.01" material="lamp" contype="0" conaffinity="0" group="0"/>
       <light name="room_3.light" pos="1.1 6.25 2.55" dir="0 0 -1" directional="false" castshadow="false" cutoff="75" exponent="1" attenuation="1 0 0.04" diffuse="0.55 0.55 0.55" ambient="0.06 0.06 0.06" specular="0 0 0"/>
     </body>
     <body name="room_4">
@@ -354,7 +354,7 @@
       <geom name="room_4.wall2" type="box" pos="4.375 7.67 1.3" size="2.175 0.03 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
       <geom name="room_4.wall3" type="box" pos="2.23 6.25 1.3" size="0.03 1.45 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
       <geom name="room_4.wall4" type="box" pos="6.52 6.25 1.3" size="0.03 1.45 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_4.lamp" type="cylinder" pos="4.375 6.25 2.59" size="0.18 0.01" material="lamp" contype="0" conaffinity="0" group="0"/>
+      <geom name="room_4.lamp" type="box" pos="4.375 6.25 2.59" size="0.18 0.18 0.01" material="lamp" contype="0" conaffinity="0" group="0"/>
       <light name="room_4.light" pos="4.375 6.25 2.55" dir="0 0 -1" directional="false" castshadow="false" cutoff="75" exponent="1" attenuation="1 0 0.04" diffuse="0.55 0.55 0.55" ambient="0.06 0.06 0.06" specular="0 0 0"/>
     </body>
     <body name="room_5">
@@ -366,7 +366,7 @@
       <geom name="room_5.wall2" type="box" pos="8.525 7.67 1.3" size="1.975 0.03 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
       <geom name="room_5.wall3" type="box" pos="6.58 6.25 1.3" size="0.03 1.45 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
       <geom name="room_5.wall4" type="box" pos="10.47 6.25 1.3" size="0.03 1.45 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_5.lamp" type="cylinder" pos="8.525 6.25 2.59" size="0.18 0.01" material="lamp" contype="0" conaffinity="0" group="0"/>
+      <geom name="room_5.lamp" type="box" pos="8.525 6.25 2.59" size="0.18 0.18 0.01" material="lamp" contype="0" conaffinity="0" group="0"/>
       <light name="room_5.light" pos="8.525 6.25 2.55" dir="0 0 -1" directional="false" castshadow="false" cutoff="75" exponent="1" attenuation="1 0 0.04" diffuse="0.55 0.55 0.55" ambient="0.06 0.06 0.06" specular="0 0 0"/>
     </body>
     <body name="dining_table_0" pos="2.2486 1.6193 0" quat="0 0 0 1">

@@ -380,7 +380,7 @@
       <geom name="room_0.wall2" type="box" pos="2.175 2.57 1.3" size="0.525 0.03 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
       <geom name="room_0.wall3" type="box" pos="0.03 1.3 1.3" size="0.03 1.3 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
       <geom name="room_0.wall4" type="box" pos="2.67 1.3 1.3" size="0.03 1.3 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_0.lamp" type="cylinder" pos="1.35 1.3 2.59" size="0.18 0.01" material="lamp" contype="0" conaffinity="0" group="0"/>
+      <geom name="room_0.lamp" type="box" pos="1.35 1.3 2.59" size="0.18 0.18 0.01" material="lamp" contype="0" conaffinity="0" group="0"/>
     </body>
     <body name="room_1">
       <geom name="room_1.floor" type="mesh" mesh="room_1.floor" material="room_1.floor" contype="0" conaffinity="0" group="0"/>
@@ -391,7 +391,7 @@
       <geom name="room_1.wall2" type="box" pos="5.6075 2.57 1.3" size="0.9425 0.03 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
       <geom name="room_1.wall3" type="box" pos="2.73 1.3 1.3" size="0.03 1.3 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
       <geom name="room_1.wall4" type="box" pos="6.52 1.3 1.3" size="0.03 1.3 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_1.lamp" type="cylinder" pos="4.625 1.3 2.59" size="0.18 0.01" material="lamp" contype="0" conaffinity="0" group="0"/>
+      <geom name="room_1.lamp" type="box" pos="4.625 1.3 2.59" size="0.18 0.18 0.01" material="lamp" contype="0" conaffinity="0" group="0"/>
       <light name="room_1.light" pos="4.625 1.3 2.55" dir="0 0 -1" directional="false" castshadow="false" cutoff="75" exponent="1" attenuation="1 0 0.04" diffuse="0.55 0.55 0.55" ambient="0.06 0.06 0.06" specular="0 0 0"/>
     </body>
     <body name="room_2">
@@ -403,7 +403,7 @@
       <geom name="room_2.wall2" type="box" pos="11.77 2.57 1.3" size="0.38 0.03 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
       <geom name="room_2.wall3" type="box" pos="6.58 1.3 1.3" size="0.03 1.3 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
       <geom name="room_2.wall4" type="box" pos="12.12 1.3 1.3" size="0.03 1.3 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_2.lamp" type="cylinder" pos="9.35 1.3 2.59" size="0.18 0.01" material="lamp" contype="0" conaffinity="0" group="0"/>
+      <geom name="room_2.lamp" type="box" pos="9.35 1.3 2.59" size="0.18 0.18 0.01" material="lamp" contype="0" conaffinity="0" group="0"/>
       <light name="room_2.light" pos="9.35 1.3 2.55" dir="0 0 -1" directional="false" castshadow="false" cutoff="75" exponent="1" attenuation="1 0 0.04" diffuse="0.55 0.55 0.55" ambient="0.06 0.06 0.06" specular="0 0 0"/>
     </body>
     <body name="room_3">
@@ -421,7 +421,7 @@
       <geom name="room_3.wall8" type="box" pos="11.4875 4.32 1.3" size="0.6625 0.03 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
       <geom name="room_3.wall9" type="box" pos="0.03 3.475 1.3" size="0.03 0.875 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
       <geom name="room_3.wall10" type="box" pos="12.12 3.475 1.3" size="0.03 0.875 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_3.lamp" type="cylinder" pos="6.075 3.475 2.59" size="0.18 0.01" material="lamp" contype="0" conaffinity="0" group="0"/>
+      <geom name="room_3.lamp" type="box" pos="6.075 3.475 2.59" size="0.18 0.18 0.01" material="lamp" contype="0" conaffinity="0" group="0"/>
     </body>
     <body name="room_4">
       <geom name="room_4.floor" type="mesh" mesh="room_4.floor" material="room_4.floor" contype="0" conaffinity="0" group="0"/>
@@ -433,7 +433,7 @@
       <geom name="room_4.wall3" type="box" pos="0.03 6.55 1.3" size="0.03 2.2 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
       <geom name="room_4.wall4" type="box" pos="2.72 5.075 1.3" size="0.03 0.725 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
       <geom name="room_4.wall5" type="box" pos="2.72 7.775 1.3" size="0.03 0.975 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_4.lamp" type="cylinder" pos="1.375 6.55 2.59" size="0.18 0.01" material="lamp" contype="0" conaffinity="0" group="0"/>
+      <geom name="room_4.lamp" type="box" pos="1.375 6.55 2.59" size="0.18 0.18 0.01" material="lamp" contype="0" conaffinity="0" group="0"/>
       <light name="room_4.light" pos="1.375 6.55 2.55" dir="0 0 -1" directional="false" castshadow="false" cutoff="75" exponent="1" attenuation="1 0 0.04" diffuse="0.55 0.55 0.55" ambient="0.06 0.06 0.06" specular="0 0 0"/>
     </body>
     <body name="room_5">
@@ -447,7 +447,7 @@
       <geom name="room_5.wall4" type="box" pos="2.78 7.775 1.3" size="0.03 0.975 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
       <geom name="room_5.wall5" type="box" pos="5.07 4.6275 1.3" size="0.03 0.2775 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
       <geom name="room_5.wall6" type="box" pos="5.07 7.3025 1.3" size="0.03 1.4475 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_5.lamp" type="cylinder" pos="3.925 6.55 2.59" size="0.18 0.01" material="lamp" contype="0" conaffinity="0" group="0"/>
+      <geom name="room_5.lamp" type="box" pos="3.925 6.55 2.59" size="0.18 0.18 0.01" material="lamp" contype="0" conaffinity="0" group="0"/>
       <light name="room_5.light" pos="3.925 6.55 2.55" dir="0 0 -1" directional="false" castshadow="false" cutoff="75" exponent="1" attenuation="1 0 0.04" diffuse="0.55 0.55 0.55" ambient="0.06 0.06 0.06" specular="0 0 0"/>
     </body>
     <body name="room_6">
@@ -460,7 +460,7 @@
       <geom name="room_6.wall3" type="box" pos="5.13 4.6275 1.3" size="0.03 0.2775 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
       <geom name="room_6.wall4" type="box" pos="5.13 7.3025 1.3" size="0.03 1.4475 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
       <geom name="room_6.wall5" type="box" pos="9.47 6.55 1.3" size="0.03 2.2 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_6.lamp" type="cylinder" pos="7.3 6.55 2.59" size="0.18 0.01" material="lamp" contype="0" conaffinity="0" group="0"/>
+      <geom name="room_6.lamp" type="box" pos="7.3 6.55 2.59" size="0.18 0.18 0.01" material="lamp" contype="0" conaffinity="0" group="0"/>
       <light name="room_6.light" pos="7.3 6.55 2.55" dir="0 0 -1" directional="false" castshadow="false" cutoff="75" exponent="1" attenuation="1 0 0.04" diffuse="0.55 0.55 0.55" ambient="0.06 0.06 0.06" specular="0 0 0"/>
     </body>
     <body name="room_7">
@@ -472,7 +472,7 @@
       <geom name="room_7.wall2" type="box" pos="10.825 8.72 1.3" size="1.325 0.03 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
       <geom name="room_7.wall3" type="box" pos="9.53 6.55 1.3" size="0.03 2.2 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
       <geom name="room_7.wall4" type="box" pos="12.12 6.55 1.3" size="0.03 2.2 1.3" contype="1" conaffinity="1" group="3" rgba="0.9 0.2 0.2 0.4"/>
-      <geom name="room_7.lamp" type="cylinder" pos="10.825 6.55 2.59" size="0.18 0.01" material="lamp" contype="0" conaffinity="0" group="0"/>
+      <geom name="room_7.lamp" type="box" pos="10.825 6.55 2.59" size="0.18 0.18 0.01" material="lamp" contype="0" conaffinity="0" group="0"/>
       <light name="room_7.light" pos="10.825 6.55 2.55" dir="0 0 -1" directional="false" castshadow="false" cutoff="75" exponent="1" attenuation="1 0 0.04" diffuse="0.55 0.55 0.55" ambient="0.06 0.06 0.06" specular="0 0 0"/>
     </body>
     <body name="bathtub_0" pos="1.1241 0.4355 0" quat="1 0 0 0">

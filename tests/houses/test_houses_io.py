@@ -136,6 +136,10 @@ def test_missing_files_and_bad_names(tmp_path):
         houses.generate(1, n_rooms=9)
     with pytest.raises(ValueError, match="seed must be a non-negative int"):
         houses.generate(-1)
+    with pytest.raises(ValueError, match="not both"):
+        houses.generate(1, options=houses.HouseOptions(), n_rooms=3)
+    with pytest.raises(ValueError, match="max_lights"):
+        houses.HouseOptions(max_lights=8)
 
 
 def test_shipped_houses_validate_and_fit_budget():
