@@ -219,3 +219,20 @@ def test_dm_control_arena_with_colliding_robot(house_dir):
         physics.step()
     x = physics.named.data.qpos["bot/"][0]
     assert x >= x0 + 0.06 + 0.25 - 0.03, (x, x0)
+
+
+def test_visual_settings_cpu_friendly_and_overridable():
+    default = houses.generate(13, n_rooms=3).compile()
+    assert default.vis.quality.shadowsize == 0 and default.vis.quality.offsamples == 0
+    assert not default.light_castshadow.any()
+    assert 1 <= default.nlight <= 6
+    # only features the proxy renderer reproduces: visible geoms are meshes or boxes
+    for g in range(default.ngeom):
+        if default.geom_group[g] < 3:
+            assert int(default.geom_type[g]) in (int(mujoco.mjtGeom.mjGEOM_MESH), int(mujoco.mjtGeom.mjGEOM_BOX))
+            assert default.geom_contype[g] == 0 and default.geom_conaffinity[g] == 0
+    assert (default.mat_reflectance == 0).all() and (default.mat_specular == 0).all()
+    nice = houses.generate(13, n_rooms=3, shadowsize=1024, offsamples=4, cast_shadows=True,
+                           max_lights=2).compile()
+    assert nice.vis.quality.shadowsize == 1024 and nice.vis.quality.offsamples == 4
+    assert nice.light_castshadow.all() and nice.nlight == 2
