@@ -67,3 +67,37 @@ def test_slow_colors(built_slow):
         m, j, _ = hc.check_colors(b)
         matched, judged = matched + m, judged + j
     assert matched / judged >= 0.9, f"{matched}/{judged}"
+
+
+def test_changing_one_object_texture_changes_only_that_object(built_fast):
+    """Per-object textures: repainting one object's textures alters only its own pixels."""
+    import mujoco
+    import numpy as np
+
+    from mjembodied.render import Renderer, get_texture, set_texture
+    b = built_fast[1]
+    model, data = b.model, b.data
+    checked = 0
+    with Renderer(model, 128, 128) as r:
+        for cam in b.meta["cameras"][:4]:
+            seg = r.render(data, cam["name"], "segmentation")
+            before = r.render(data, cam["name"]).astype(int)
+            visible = {int(g) for g in np.unique(seg) if g >= 0}
+            for o in b.meta["objects"]:
+                gids = {mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, g) for g in o["geoms"]}
+                mask = np.isin(seg, list(gids))
+                if mask.sum() < 100 or not gids & visible:
+                    continue
+                old = {t: get_texture(model, t) for t in o["textures"]}
+                for t, arr in old.items():
+                    set_texture(model, t, np.stack([np.ones(arr.shape[:2]), np.zeros(arr.shape[:2]),
+                                                    np.ones(arr.shape[:2])], -1))
+                after = r.render(data, cam["name"]).astype(int)
+                for t, arr in old.items():
+                    set_texture(model, t, arr)
+                changed = np.abs(after - before).sum(-1) > 0
+                assert changed.any() and not (changed & ~mask).any(), (b, o["id"])
+                assert np.array_equal(r.render(data, cam["name"]).astype(int), before)
+                checked += 1
+                break
+    assert checked >= 3
