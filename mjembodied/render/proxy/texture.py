@@ -129,56 +129,76 @@ class SamplingPlan:
     """Trilinear sampling of one texture at fixed pixels, as a sparse (R, N) matrix.
 
     For a fixed view the taps and weights do not depend on the texels, so sampling is a
-    sparse matrix product whose transpose (precomputed) is the backward pass: this is what
-    makes cached re-shading fast. ``rows`` (P,) are the output rows (flat pixel indices in
-    [0, R)) the P samples land in; the other rows of the product are zero.
+    sparse matrix product whose transpose is the backward pass: this is what makes cached
+    re-shading fast. ``rows`` (P,) int64, ascending, are the output rows (flat pixel
+    indices in [0, R)) the P samples land in; each has ``taps.shape[1]`` entries.
     """
 
     def __init__(self, rows: torch.Tensor, taps: torch.Tensor, weights: torch.Tensor,
                  ntexels: int, rows_total: int):
-        self.rows, self.taps, self.weights = rows, taps, weights
-        self.ntexels, self.rows_total = ntexels, rows_total
-        r = rows.repeat_interleave(taps.shape[1])
+        self.rows, self.ntexels, self.rows_total = rows, ntexels, rows_total
+        self.k = int(taps.shape[1])
+        self._cols = taps.reshape(-1)
+        self._vals = weights.reshape(-1).float()
+        per_row = torch.zeros(rows_total, dtype=torch.int64)
+        per_row[rows] = self.k
+        crow = torch.cat([torch.zeros(1, dtype=torch.int64), torch.cumsum(per_row, 0)])
         with warnings.catch_warnings():  # CSR support is "beta" in torch; we rely on matmul
             warnings.simplefilter("ignore", UserWarning)
-            coo = torch.sparse_coo_tensor(torch.stack([r, taps.reshape(-1)]),
-                                          weights.reshape(-1).float(), (rows_total, ntexels),
-                                          check_invariants=False).coalesce()
-            self.matrix = coo.to_sparse_csr()
-            self.matrix_t = coo.t().coalesce().to_sparse_csr()
+            self.matrix = torch.sparse_csr_tensor(crow, self._cols, self._vals,
+                                                  (rows_total, ntexels), check_invariants=False)
+        self._matrix_t = None
+
+    @property
+    def matrix_t(self) -> torch.Tensor:
+        """The (N, R) transpose as CSR, built on first use (the backward pass)."""
+        if self._matrix_t is None:
+            order = torch.argsort(self._cols)
+            rows = self.rows.repeat_interleave(self.k)[order]
+            crow = torch.cat([torch.zeros(1, dtype=torch.int64),
+                              torch.cumsum(torch.bincount(self._cols, minlength=self.ntexels),
+                                           0)])
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", UserWarning)
+                self._matrix_t = torch.sparse_csr_tensor(
+                    crow, rows, self._vals[order], (self.ntexels, self.rows_total),
+                    check_invariants=False)
+        return self._matrix_t
 
     @staticmethod
     def concat(plans: list["SamplingPlan"], row_offsets: list[int],
                rows_total: int) -> "SamplingPlan":
+        k = plans[0].k
         return SamplingPlan(torch.cat([p.rows + o for p, o in zip(plans, row_offsets)]),
-                            torch.cat([p.taps for p in plans]),
-                            torch.cat([p.weights for p in plans]), plans[0].ntexels, rows_total)
+                            torch.cat([p._cols for p in plans]).view(-1, k),
+                            torch.cat([p._vals for p in plans]).view(-1, k), plans[0].ntexels,
+                            rows_total)
 
     def apply(self, texels: torch.Tensor) -> torch.Tensor:
         """(R, C) colours, zero outside ``rows``, from pyramid texels (N, C);
         differentiable w.r.t. texels."""
         return _PlanSample.apply(texels, self)
 
-
-    def matrices(self, dtype: torch.dtype):
-        """(matrix, transpose) as CSR tensors of ``dtype`` (float64 for gradcheck)."""
+    def matrix_as(self, dtype: torch.dtype, transpose: bool = False) -> torch.Tensor:
+        """The CSR matrix (or its transpose) in ``dtype`` (float64 for gradcheck)."""
+        mat = self.matrix_t if transpose else self.matrix
         if dtype == torch.float32:
-            return self.matrix, self.matrix_t
+            return mat
         cache = self.__dict__.setdefault("_cast", {})
-        if dtype not in cache:
-            cache[dtype] = (self.matrix.to(dtype), self.matrix_t.to(dtype))
-        return cache[dtype]
+        if (dtype, transpose) not in cache:
+            cache[(dtype, transpose)] = mat.to(dtype)
+        return cache[(dtype, transpose)]
 
 
 class _PlanSample(torch.autograd.Function):
     @staticmethod
     def forward(ctx, texels, plan):
         ctx.plan, ctx.dtype = plan, texels.dtype
-        return plan.matrices(texels.dtype)[0] @ texels
+        return plan.matrix_as(texels.dtype) @ texels
 
     @staticmethod
     def backward(ctx, grad):
-        return ctx.plan.matrices(ctx.dtype)[1] @ grad.to(ctx.dtype).contiguous(), None
+        return ctx.plan.matrix_as(ctx.dtype, True) @ grad.to(ctx.dtype).contiguous(), None
 
 
 def sample(pyr: MipPyramid, uv: torch.Tensor, lam: torch.Tensor) -> torch.Tensor:
