@@ -131,3 +131,17 @@ def test_bad_texture_inputs_raise_helpful_errors(small):
         proxy.render(data, "a", textures={"wood": torch.zeros(8, 8, 3)})
     with pytest.raises(ValueError, match="unknown camera"):
         proxy.render(data, "nope")
+
+
+def test_model_texture_edits_are_picked_up(small):
+    from mjembodied.render import set_texture
+    model, data, proxy = small
+    before = proxy.render(data, "a")
+    old = get_texture(model, "wood")
+    set_texture(model, "wood", np.zeros_like(old))
+    try:
+        after = proxy.render(data, "a")
+    finally:
+        set_texture(model, "wood", old)
+    floor = proxy.segmentation(data, "a") == model.geom("floor").id
+    assert float(after[floor].max()) == 0.0 and float(before[floor].max()) > 0.1

@@ -63,13 +63,21 @@ class ProxyRenderer:
         self._reader = SceneReader(model)
         self._scene = mujoco.MjvScene(model, maxgeom=max_geom)
         self._option = self.settings.scene_option or mujoco.MjvOption()
-        self._pyramids: dict[int, _tex.MipPyramid] = {}
+        self._pyramids: dict[int, tuple] = {}
         self._warn_static()
 
     # -- public API ----------------------------------------------------------------------
     def render(self, data: mujoco.MjData, camera=-1, textures: dict | None = None,
                mesh_vertices: dict | None = None) -> torch.Tensor:
-        """RGB image (H, W, 3) float32 in [0, 1] of ``data`` seen from ``camera``."""
+        """RGB image (H, W, 3) float32 in [0, 1] of ``data`` seen from ``camera``.
+
+        ``textures``: {texture name: (h, w, c) float tensor in [0, 1]} replacing the model's
+        texels (stored values, like :func:`get_texture`; sRGB-tagged ones are linearised).
+        ``mesh_vertices``: {mesh name: (nvert, 3) tensor in the mesh frame of
+        ``model.mesh_vert``} replacing vertex positions; gradients reach them through
+        rasterized coverage-preserving barycentrics, texture coordinates and lighting
+        distances (normals stay the model's).
+        """
         return self.shade(self.gbuffer(data, camera, mesh_vertices), textures)[0]
 
     def render_all(self, data: mujoco.MjData, camera=-1, textures: dict | None = None,
@@ -202,18 +210,22 @@ class ProxyRenderer:
         return int(self.model.tex_colorspace[tid]) == int(mujoco.mjtColorSpace.mjCOLORSPACE_SRGB)
 
     def _pyramid(self, tid: int) -> _tex.MipPyramid:
-        pyr = self._pyramids.get(tid)
-        if pyr is None:
-            m = self.model
-            h, w, c = int(m.tex_height[tid]), int(m.tex_width[tid]), int(m.tex_nchannel[tid])
-            adr = int(m.tex_adr[tid])
-            arr = m.tex_data[adr:adr + h * w * c].reshape(h, w, c).astype(np.float32) / 255.0
-            pyr = _tex.build_pyramid(torch.from_numpy(arr), self._is_srgb(tid))
-            self._pyramids[tid] = pyr
+        """Mip pyramid of model texture ``tid``, rebuilt when ``model.tex_data`` changed."""
+        m = self.model
+        h, w, c = int(m.tex_height[tid]), int(m.tex_width[tid]), int(m.tex_nchannel[tid])
+        adr = int(m.tex_adr[tid])
+        raw = m.tex_data[adr:adr + h * w * c]
+        hit = self._pyramids.get(tid)
+        if hit is not None and np.array_equal(hit[0], raw):
+            return hit[1]
+        arr = raw.reshape(h, w, c).astype(np.float32) / 255.0
+        pyr = _tex.build_pyramid(torch.from_numpy(arr), self._is_srgb(tid))
+        self._pyramids[tid] = (raw.copy(), pyr)
         return pyr
 
     def invalidate_textures(self) -> None:
-        """Forget cached model-texture pyramids (call after editing ``model.tex_data``)."""
+        """Forget cached model-texture pyramids (they are also checked against
+        ``model.tex_data`` on every use, so edits are picked up automatically)."""
         self._pyramids.clear()
 
     def _lod(self, pb, geo, tex_id) -> torch.Tensor:
