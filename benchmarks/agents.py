@@ -89,15 +89,21 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--houses", type=int, default=24, help="evaluation houses (default 24)")
     ap.add_argument("--per-house", type=int, default=9, help="EQA episodes per house and navigator (default 9)")
+    ap.add_argument("--other-per-house", type=int, default=None,
+                    help="EQA episodes per house for navigators other than PACMAN (default: --per-house)")
     ap.add_argument("--evr-per-house", type=int, default=9, help="EVR episodes per house (default 9)")
     ap.add_argument("--navigators", default=",".join(agents.NAVIGATORS))
+    ap.add_argument("--split", default="test", choices=["test", "val"],
+                    help="test = evaluation houses (the reported figures); val = validation houses (development)")
+    ap.add_argument("--skip", default="", help="comma list of parts to skip: qa, nav, evr")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--out", help="folder for agents_benchmark.json / .md")
     args = ap.parse_args(argv)
     torch.set_num_threads(args.threads)
     t0 = time.time()
-    folders = [houses.path(s) for s in simdata.split_seeds("test", args.houses)]
+    folders = [houses.path(s) for s in simdata.split_seeds(args.split, args.houses)]
+    skip = {p.strip() for p in args.skip.split(",") if p.strip()}
     qa, blind, evr = agents.load("qa"), agents.load("qa-question-only"), agents.load("evr")
     prior = qa.metrics["answer_prior"]
     global PRIOR
@@ -108,7 +114,7 @@ def main(argv=None) -> int:
     results = {"houses": [f.name for f in folders], "rows": {}, "settings": vars(args)}
     # --- QA with oracle navigation, question-only baseline, answer prior
     recs = []
-    for f, s in tqdm(list(zip(folders, seeds)), desc="oracle nav + QA", unit="house"):
+    for f, s in tqdm(list(zip(folders, seeds)) if "qa" not in skip else [], desc="oracle nav + QA", unit="house"):
         m = _Multi([("qa", qa), ("blind", blind)])
         env = _env("eqa", f, s)
         try:
@@ -124,22 +130,22 @@ def main(argv=None) -> int:
                 recs.append(r)
         finally:
             env.close()
-    n = len(recs)
     results["rows"]["qa_oracle_nav"] = _acc([r["prediction"] == r["answer"] for r in recs])
     results["rows"]["qa_question_only"] = _acc([r["blind"] == r["answer"] for r in recs])
     results["rows"]["answer_prior"] = _acc([r["prior"] == r["answer"] for r in recs])
     results["qa_by_type"] = {t: _acc([r["prediction"] == r["answer"] for r in recs if r["question_type"] == t])
                              for t in sorted({r["question_type"] for r in recs})}
     # --- navigators
-    for name in [n.strip() for n in args.navigators.split(",") if n.strip()]:
+    for name in [n.strip() for n in args.navigators.split(",") if n.strip() and "nav" not in skip]:
         nav = agents.load(name)
         recs_n = []
         for f, s in tqdm(list(zip(folders, seeds)), desc=name, unit="house"):
-            recs_n += _episodes("eqa", f, s, args.per_house, SPAWNS, nav, [("qa", qa)])
+            per = args.per_house if name == "pacman" or args.other_per_house is None else args.other_per_house
+            recs_n += _episodes("eqa", f, s, per, SPAWNS, nav, [("qa", qa)])
         results["rows"][name] = {f"T-{sp}": _nav_row([r for r in recs_n if r["spawn_steps"] == sp]) for sp in SPAWNS}
     # --- EVR (oracle navigation from the EVR spawn)
     recs_e = []
-    for f, s in tqdm(list(zip(folders, seeds)), desc="evr", unit="house"):
+    for f, s in tqdm(list(zip(folders, seeds)) if "evr" not in skip else [], desc="evr", unit="house"):
         recs_e += _episodes("evr", f, s, args.evr_per_house, (6,), None, [("evr", evr)])
     results["rows"]["evr"] = _acc([r["correct"] for r in recs_e])
     results["seconds"] = time.time() - t0
