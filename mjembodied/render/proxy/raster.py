@@ -153,8 +153,8 @@ def _row_spans(tris, coef, x0, x1, y0, y1, near, far, width, height):
     rows = y1 - y0 + 1
     nrow = int(rows.sum())
     py = torch.repeat_interleave(y0, rows, output_size=nrow) + _local_index(rows)
-    ndc_y = 1.0 - (py.double() + 0.5) * (2.0 / height)
-    c = torch.repeat_interleave(coef.double(), rows, dim=0, output_size=nrow)  # (R, 3, 3)
+    ndc_y = 1.0 - (py.float() + 0.5) * (2.0 / height)
+    c = torch.repeat_interleave(coef.float(), rows, dim=0, output_size=nrow)  # (R, 3, 3)
     sx = 2.0 / width
     a = c[:, :, 0] * sx                                               # per-column slope
     b = c[:, :, 0] * (0.5 * sx - 1.0) + c[:, :, 1] * ndc_y[:, None] + c[:, :, 2]
@@ -167,9 +167,9 @@ def _row_spans(tris, coef, x0, x1, y0, y1, near, far, width, height):
     hi = torch.where(A < 0, root, torch.inf).amin(1)
     dead = ((A == 0) & (B < 0)).any(1)
     lo = torch.maximum(torch.ceil(lo - 1e-9),
-                       torch.repeat_interleave(x0, rows, output_size=nrow).double())
+                       torch.repeat_interleave(x0, rows, output_size=nrow).float())
     hi = torch.minimum(torch.floor(hi + 1e-9),
-                       torch.repeat_interleave(x1, rows, output_size=nrow).double())
+                       torch.repeat_interleave(x1, rows, output_size=nrow).float())
     good = torch.nonzero(~dead & (hi >= lo)).squeeze(1)
     tri = torch.repeat_interleave(tris, rows, output_size=nrow)
     return (tri[good], py[good], lo[good].long(), hi[good].long(), sa[good], sb[good])
@@ -178,7 +178,7 @@ def _row_spans(tris, coef, x0, x1, y0, y1, near, far, width, height):
 def _fill_spans(tri, py, lo, hi, sa, sb, width, nf, zbuf, budget):
     counts = hi - lo + 1
     ends = torch.cumsum(counts, 0)
-    s_lo = sa * lo.double() + sb                       # 1 / depth at each span's first pixel
+    s_lo = sa * lo.float() + sb                       # 1 / depth at each span's first pixel
     start = 0
     while start < len(counts):
         base = int(ends[start - 1]) if start else 0

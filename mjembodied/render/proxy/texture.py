@@ -138,11 +138,15 @@ class SamplingPlan:
                  ntexels: int, rows_total: int):
         self.rows, self.ntexels, self.rows_total = rows, ntexels, rows_total
         self.k = int(taps.shape[1])
-        self._cols = taps.reshape(-1)
+        if max(rows_total, ntexels) * self.k >= 2**31:
+            raise ValueError("sampling plan too large for int32 indices; use fewer views "
+                             "per batch")
+        self._cols = taps.reshape(-1).to(torch.int32)   # int32 CSR: smaller and faster
         self._vals = weights.reshape(-1).float()
-        per_row = torch.zeros(rows_total, dtype=torch.int64)
+        per_row = torch.zeros(rows_total, dtype=torch.int32)
         per_row[rows] = self.k
-        crow = torch.cat([torch.zeros(1, dtype=torch.int64), torch.cumsum(per_row, 0)])
+        crow = torch.cat([torch.zeros(1, dtype=torch.int32),
+                          torch.cumsum(per_row, 0, dtype=torch.int32)])
         with warnings.catch_warnings():  # CSR support is "beta" in torch; we rely on matmul
             warnings.simplefilter("ignore", UserWarning)
             self.matrix = torch.sparse_csr_tensor(crow, self._cols, self._vals,
@@ -154,10 +158,10 @@ class SamplingPlan:
         """The (N, R) transpose as CSR, built on first use (the backward pass)."""
         if self._matrix_t is None:
             order = torch.argsort(self._cols)
-            rows = self.rows.repeat_interleave(self.k)[order]
-            crow = torch.cat([torch.zeros(1, dtype=torch.int64),
-                              torch.cumsum(torch.bincount(self._cols, minlength=self.ntexels),
-                                           0)])
+            rows = self.rows.to(torch.int32).repeat_interleave(self.k)[order]
+            counts = torch.bincount(self._cols, minlength=self.ntexels)
+            crow = torch.cat([torch.zeros(1, dtype=torch.int32),
+                              torch.cumsum(counts, 0, dtype=torch.int32)])
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", UserWarning)
                 self._matrix_t = torch.sparse_csr_tensor(
@@ -170,7 +174,7 @@ class SamplingPlan:
                rows_total: int) -> "SamplingPlan":
         k = plans[0].k
         return SamplingPlan(torch.cat([p.rows + o for p, o in zip(plans, row_offsets)]),
-                            torch.cat([p._cols for p in plans]).view(-1, k),
+                            torch.cat([p._cols for p in plans]).view(-1, k).long(),
                             torch.cat([p._vals for p in plans]).view(-1, k), plans[0].ntexels,
                             rows_total)
 
