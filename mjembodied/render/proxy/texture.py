@@ -8,7 +8,6 @@ above), sRGB-tagged textures decoded to linear before filtering. Gradients flow 
 from __future__ import annotations
 
 import dataclasses
-import math
 import warnings
 
 import torch
@@ -36,16 +35,6 @@ class MipPyramid:
     @property
     def levels(self) -> int:
         return int(self.widths.shape[0])
-
-
-def pyramid_layout(height: int, width: int):
-    """(widths, heights, offsets) int64 (L,) of the mip chain of a height x width texture."""
-    hs, ws = [height], [width]
-    while hs[-1] > 1 or ws[-1] > 1:
-        hs.append(max(1, hs[-1] // 2))
-        ws.append(max(1, ws[-1] // 2))
-    hs, ws = torch.tensor(hs), torch.tensor(ws)
-    return ws, hs, torch.cumsum(hs * ws, 0) - hs * ws
 
 
 def build_pyramid(tex: torch.Tensor, srgb: bool) -> MipPyramid:
@@ -223,7 +212,3 @@ def sample(pyr: MipPyramid, uv: torch.Tensor, lam: torch.Tensor) -> torch.Tensor
     wts = torch.cat([w0 * (1 - frac)[:, None], w1 * frac[:, None]], 1)
     taps = pyr.texels[idx]                                   # (P, 8, C)
     return (taps * wts[..., None]).sum(1)
-
-
-def max_level_for(w: int, h: int) -> int:
-    return int(math.floor(math.log2(max(w, h))))
