@@ -98,6 +98,8 @@ class BaseController:
                 if self._mode == FORWARD:
                     done = (x - x0) * math.cos(yaw0) + (y - y0) * math.sin(yaw0)
                     v = float(np.clip((self.config.step - done) / (left * self.dt), -self.v_max, self.v_max))
+                    # hold the heading (a graze can twist the base)
+                    w = float(np.clip(wrap(yaw0 - yaw) / (left * self.dt), -self.w_max, self.w_max))
                 else:
                     sign = 1.0 if self._mode == LEFT else -1.0
                     done = wrap(yaw - yaw0) * sign

@@ -124,7 +124,7 @@ def robot_geom_ids(model, robot_body: str) -> set[int]:
 
 def build_occupancy(model: mujoco.MjModel, data: mujoco.MjData | None,
                     collision_parts, robot_body: str = "robot/base", resolution: float = 0.05,
-                    margin: float = 0.02, robot_contype: int = 1, robot_conaffinity: int = 1,
+                    margin: float = 0.05, robot_contype: int = 1, robot_conaffinity: int = 1,
                     extra_geoms=()) -> OccupancyMap:
     """Rasterise the collision geometry of ``model`` for a robot of ``collision_parts``.
 
