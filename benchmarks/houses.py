@@ -14,7 +14,6 @@ DIR/houses_benchmark.json.
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from pathlib import Path
 

@@ -16,7 +16,8 @@ evaluation seeds and are rebuilt with ``mjembodied.houses.store.build_shipped()`
 the options of :class:`HouseOptions` (``n_rooms``, ``ceiling_height``, texture sizes, and the
 visual settings ``shadowsize`` (default 0), ``offsamples`` (default 0), ``cast_shadows``...).
 Equal seed and options give a byte-identical folder. On-demand houses are cached under
-``$MJEMBODIED_CACHE/houses`` or ``~/.cache/mjembodied/houses/<seed>-<options digest>/``.
+``$MJEMBODIED_CACHE/houses`` or ``~/.cache/mjembodied/houses/<seed>-<options digest>-g<N>/``
+(``N`` = ``GENERATOR_VERSION``, bumped whenever a seed would give a different house).
 
 Stable facts for code built on the houses (robot tasks, navigation, proxy renderer):
 

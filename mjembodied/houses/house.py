@@ -28,6 +28,9 @@ from .palette import PALETTE, rgb
 from .structure import room_parts
 
 FORMAT_VERSION = 1
+# Bump whenever the same seed and options would give a different house: cached folders are
+# keyed by it, so a new generator never serves houses built by an old one.
+GENERATOR_VERSION = 1
 
 FLOOR_STYLE = {"living_room": ("parquet", "carpet"), "bedroom": ("parquet", "carpet"),
                "office": ("parquet", "carpet"), "dining_room": ("parquet", "tiles"),
@@ -62,7 +65,8 @@ class House:
                             "on": o.on, "next_to": list(o.next_to)})
         x1 = max(r.rect[2] for r in self.rooms)
         y1 = max(r.rect[3] for r in self.rooms)
-        return {"format_version": FORMAT_VERSION, "seed": self.seed,
+        return {"format_version": FORMAT_VERSION, "generator_version": GENERATOR_VERSION,
+                "seed": self.seed,
                 "options": self.options.to_dict(), "options_digest": self.options.digest(),
                 "rooms": rooms, "objects": objects,
                 "doors": [{"id": d.id, "rooms": list(d.rooms), "center": _r(d.center),

@@ -16,7 +16,6 @@ No joints: the house is a static world.
 from __future__ import annotations
 
 import numpy as np
-import trimesh
 
 from .placement import ROBOT_RADIUS, CELL
 from .structure import DOOR_HEIGHT, wall_pieces
@@ -189,5 +188,3 @@ def build_xml(house) -> str:
     lines.append('  </worldbody>\n</mujoco>\n')
     return "".join(lines)
 
-
-del trimesh

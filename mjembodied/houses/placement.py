@@ -89,7 +89,6 @@ class RoomPlacer:
         return (min(xx, xx + inward * DOOR_ZONE), a - 0.15, max(xx, xx + inward * DOOR_ZONE), b + 0.15)
 
     def _door_entry(self, door):
-        z = self._door_zone(door)
         x0, y0, x1, y1 = self.inner
         off = ROBOT_RADIUS + 0.1
         cx, cy = door.center
@@ -187,7 +186,6 @@ class RoomPlacer:
         """Place with the back (local -y) against wall ``side`` (0=S,1=E,2=N,3=W) at fraction t."""
         x0, y0, x1, y1 = self.inner
         yaw = (0, 90, 180, 270)[side]
-        c, s = np.cos(np.deg2rad(yaw)), np.sin(np.deg2rad(yaw))
         back = -o.lo[1]  # distance from origin to the back face (local -y)
         half_w = max(-o.lo[0], o.hi[0])
         if side in (0, 2):
@@ -198,7 +196,6 @@ class RoomPlacer:
             lo_y, hi_y = y0 + half_w + GAP, y1 - half_w - GAP
             y = lo_y + t * max(hi_y - lo_y, 0)
             x = x1 - back - GAP if side == 1 else x0 + back + GAP
-        del c, s
         return self.at(o, (x, y, lift), yaw)
 
 
@@ -287,7 +284,6 @@ def _place_one(placer: RoomPlacer, o: Placed, cat, all_objects, tries) -> bool:
                 sides = [0, 1, 2, 3]
             side = sides[int(rng.integers(len(sides)))]
             # chair faces the support: side k of the support means the chair stands beyond it
-            back = -o.lo[1]
             front = o.hi[1]
             t = float(rng.uniform(0.15, 0.85))
             if side in (0, 2):  # south / north of the support
@@ -298,7 +294,6 @@ def _place_one(placer: RoomPlacer, o: Placed, cat, all_objects, tries) -> bool:
                 cy = box[0, 1] + t * (box[1, 1] - box[0, 1])
                 cx = box[1, 0] + front + 0.04 if side == 1 else box[0, 0] - front - 0.04
                 yaw = 90 if side == 1 else 270
-            del back
             placer.at(o, (cx, cy, 0.0), yaw)
             o.next_to = [s.id]
             if placer.fits(o, all_objects):

@@ -46,12 +46,12 @@ def cache_root() -> Path:
 def cached(seed: int, **options) -> Path:
     """Folder of the house for ``seed`` and ``options``, generated and saved on first use.
 
-    The folder is ``cache_root()/<seed>-<options digest>``; it is written atomically, so a
-    half-built house is never seen.
+    The folder is ``cache_root()/<seed>-<options digest>-g<generator version>``; it is
+    written atomically, so a half-built house is never seen.
     """
-    from .house import generate
+    from .house import GENERATOR_VERSION, generate
     opt = HouseOptions.make(**options)
-    folder = cache_root() / f"{int(seed)}-{opt.digest()}"
+    folder = cache_root() / f"{int(seed)}-{opt.digest()}-g{GENERATOR_VERSION}"
     if (folder / "house.json").is_file() and (folder / "house.xml").is_file():
         return folder
     house = generate(int(seed), options=opt)
