@@ -52,7 +52,10 @@ class NavWorld:
         return mask
 
     def field(self, objects) -> DistanceField:
-        """Geodesic distance to the nearest viewing area of any of ``objects`` (cached)."""
+        """Geodesic distance to the nearest viewing area of any of ``objects`` (cached).
+
+        An object's viewing area: free cells within ``view_radius`` of its footprint, with a
+        line of sight to it, inside its own room (anywhere when no such cell exists)."""
         objects = list(objects)
         key = tuple(sorted(o.id for o in objects))
         if key not in self._fields:
@@ -60,12 +63,28 @@ class NavWorld:
             try:
                 for o in objects:
                     fp = self.footprint(o)
-                    goal |= viewing_area(self.occupancy, fp, self._blockers & ~fp, self.view_radius)
+                    area = viewing_area(self.occupancy, fp, self._blockers & ~fp, self.view_radius)
+                    inside = area & self.room_mask(o.room)
+                    goal |= inside if inside.any() else area  # seen from its own room
                 self._fields[key] = DistanceField.compute(self.occupancy, goal, self.graph)
             except ValueError as e:
                 names = ", ".join(o.id for o in objects)
                 raise SpawnError(f"{names} cannot be reached by the robot: {e}") from e
         return self._fields[key]
+
+    def room_mask(self, room_id) -> np.ndarray:
+        """Cells (H, W bool) inside room ``room_id``'s polygon (all cells if unknown)."""
+        if not hasattr(self, "_room_masks"):
+            self._room_masks = {}
+        if room_id not in self._room_masks:
+            room = self.house.room(room_id) if room_id else None
+            if room is None:
+                mask = np.ones(self.occupancy.shape, bool)
+            else:
+                cells = np.argwhere(np.ones(self.occupancy.shape, bool))
+                mask = room.contains(self.occupancy.to_world(cells)).reshape(self.occupancy.shape)
+            self._room_masks[room_id] = mask
+        return self._room_masks[room_id]
 
     @staticmethod
     def face_point(objects, xy) -> np.ndarray:
