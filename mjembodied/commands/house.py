@@ -53,6 +53,15 @@ def _options(args) -> dict:
 
 
 def run(args) -> int:
+    import sys
+    try:
+        return _run(args)
+    except ValueError as e:  # bad seed / option / folder: say what and how to fix, no traceback
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+
+
+def _run(args) -> int:
     from .. import houses
     from ._util import write_json
 

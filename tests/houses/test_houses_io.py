@@ -189,6 +189,15 @@ def test_cli_build_and_show(tmp_path):
     assert json.loads(png.with_suffix(".json").read_text())["rooms"] == res["rooms"]
 
 
+def test_cli_bad_input_is_a_clear_error(tmp_path, capsys):
+    from mjembodied.cli import main
+    assert main(["house", "build", "--seed", "1", "--n-rooms", "12", "--out", str(tmp_path / "x")]) == 2
+    assert "n_rooms must be an int in 3..8" in capsys.readouterr().err
+    assert main(["house", "show", "eval_1000", "--out", str(tmp_path / "x.png")]) == 2
+    assert "did you mean" in capsys.readouterr().err
+    assert not (tmp_path / "x").exists() and not (tmp_path / "x.png").exists()
+
+
 def test_dm_control_arena_with_colliding_robot(house_dir):
     """A free body attached through dm_control rests on the floor and is stopped by a wall."""
     from dm_control import mjcf
