@@ -12,7 +12,8 @@ from .checkpoint import CheckpointError, load_checkpoint, read_checkpoint, save_
 from .navigators import ACTIONS, Navigator
 from .answerers import EVRModel, QAModel, QuestionOnlyModel
 from .registry import NAVIGATORS, available, build, checkpoint_path, load
+from .embodied import EmbodiedAgent, agent
 
-__all__ = ["load", "available", "build", "checkpoint_path", "NAVIGATORS", "ACTIONS", "Navigator",
+__all__ = ["load", "agent", "EmbodiedAgent", "available", "build", "checkpoint_path", "NAVIGATORS", "ACTIONS", "Navigator",
            "QAModel", "EVRModel", "QuestionOnlyModel", "CheckpointError", "save_checkpoint",
            "load_checkpoint", "read_checkpoint"]

@@ -33,16 +33,19 @@ EPOCHS = {"navigator": 40, "qa": 60, "evr": 60, "qa-question-only": 60}
 # Episodes a house: spawn distances cycled through, share of random (recovery) actions.
 EPISODES = {"eqa": {"spawns": (10, 30, 50), "per_house": 12, "noise": 0.1},
             "evr": {"spawns": (6,), "per_house": 12, "noise": 0.0}}
+VIEWS_PER_HOUSE = 10
 TASK_OF = {"navigator": "eqa", "qa": "eqa", "qa-question-only": "eqa", "evr": "evr"}
 
 
 class Pipeline:
     def __init__(self, data_dir, train_houses: int = 40, val_houses: int = 6, seed: int = 0,
-                 pretrain_epochs: int = 4, pretrain_views: int = 60, log=print):
+                 pretrain_epochs: int = 4, pretrain_views: int = 60, view_houses: int = 120,
+                 log=print):
         self.dir = Path(data_dir)
         self.dir.mkdir(parents=True, exist_ok=True)
         self.n_train, self.n_val, self.seed = train_houses, val_houses, seed
         self.pretrain_epochs, self.pretrain_views = pretrain_epochs, pretrain_views
+        self.view_houses = view_houses
         self.log = log
 
     # ---- stages ---------------------------------------------------------------------
@@ -99,6 +102,22 @@ class Pipeline:
         data.save(path)
         return data
 
+    def views(self, task: str, split: str, kind: str) -> EpisodeSet:
+        """Target-view answering examples (:func:`simdata.target_views`) on ``view_houses``
+        training houses (a superset of the episode houses) or the validation houses."""
+        path = self.dir / f"views_{task}_{split}.pt"
+        if path.is_file():
+            return EpisodeSet.load(path)
+        n = self.view_houses if split == "train" else self.n_val
+        folders = simdata.house_folders(simdata.split_seeds(split, n), self.dir / "houses")
+        cache = FeatureCache.from_state_dicts({kind: self.encoder(kind)})
+        rng = np.random.default_rng([self.seed, 7, 0 if split == "train" else 1, 0 if task == "eqa" else 1])
+        eps = simdata.target_views(task, folders, cache, rng, per_house=VIEWS_PER_HOUSE,
+                                   prior=self.prior() if task == "eqa" else None, log=self.log)
+        data = EpisodeSet(cache.tensors(), eps)
+        data.save(path)
+        return data
+
     # ---- training -------------------------------------------------------------------
     def dagger(self, model, name: str, round_: int, houses: int, beta: float) -> EpisodeSet:
         """Episodes driven by ``model`` on training houses with closed-loop oracle labels."""
@@ -145,7 +164,8 @@ class Pipeline:
                 history += train_navigator(model, train, val, epochs=max(epochs // 2, 1), seed=self.seed + r + 1,
                                            resume_path=out / f"{name}.dagger{r}.resume.pt", log=self.log)
             val_metrics = {k: v for k, v in history[-1].items() if k.startswith("val_")}
-        else:
+        else:  # answerers also learn from target views on more training houses
+            train = train.merged(self.views(task, "train", enc))
             history = train_answerer(model, train, val, epochs=epochs, seed=self.seed,
                                      resume_path=resume, log=self.log)
             val_metrics = {"val_acc": accuracy(model, val.episodes, val.feats)}

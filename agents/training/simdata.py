@@ -252,3 +252,91 @@ def _rollout(env, spawn: int, rng, noise: float, policy, max_steps: int, beta: f
 def _close(pose, planned, tol_xy: float = 0.08, tol_yaw: float = math.radians(8)) -> bool:
     dyaw = (pose[2] - planned[2] + math.pi) % (2 * math.pi) - math.pi
     return bool(np.hypot(pose[0] - planned[0], pose[1] - planned[1]) < tol_xy and abs(dyaw) < tol_yaw)
+
+
+def target_views(task: str, folders, cache, rng: np.random.Generator, per_house: int = 10,
+                 prior=None, log=print) -> list[dict]:
+    """Extra answering examples at a fraction of the cost of episodes: for ``per_house``
+    questions (``eqa``, entropy-balanced under ``prior``) or objects (``evr``) of each house,
+    5 egocentric frames like the end of an oracle episode — two forward steps towards a free
+    spot 0.5–1.5 m from the target with line of sight to it, still turned by up to ±30°, then
+    facing it — rendered by MuJoCo with a camera like the robot's (1.0 m, fovy 60).
+    Episode dicts as :func:`oracle_episodes` (``actions`` all stop, no navigation)."""
+    from mjembodied.env.house import HouseInfo
+    from mjembodied.env.questions import Vocabulary, balanced_questions
+    from mjembodied.render import Renderer
+
+    out = []
+    for folder in tqdm(list(folders), desc=f"{task} target views", unit="house", leave=False):
+        house = HouseInfo.load(folder)
+        meta = json.loads((Path(folder) / "house.json").read_text())
+        model = mujoco.MjModel.from_xml_path(str(Path(folder) / "house.xml"))
+        data = mujoco.MjData(model)
+        mujoco.mj_forward(model, data)
+        if task == "eqa":
+            items = balanced_questions(house, prior, Vocabulary([house]))
+            items = [(q, house.object(q.target)) for q in items]
+        else:
+            items = [(None, o) for o in house.objects]
+        order = rng.permutation(len(items))[:per_house]
+        cam = mujoco.MjvCamera()
+        cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+        with Renderer(model, VIEW_SIZE, VIEW_SIZE) as r:
+            for i in order:
+                q, obj = items[int(i)]
+                views = _approach(model, data, meta, obj, rng)
+                if views is None:
+                    continue
+                frames = []
+                for x, y, yaw in views:
+                    cam.lookat[:] = (x + 0.05 * math.cos(yaw), y + 0.05 * math.sin(yaw), 1.0)
+                    cam.distance, cam.azimuth, cam.elevation = 0.05, math.degrees(yaw), 0.0
+                    frames.append(r.render(data, cam, mode="rgb"))
+                rows = cache.add(np.stack(frames))
+                out.append({"start": rows.start, "length": len(rows), "actions": [3] * len(rows),
+                            "labels": [3] * len(rows), "question": q.text if q else "",
+                            "answer": q.answer if q else obj.category,
+                            "question_type": q.type if q else task, "category": obj.category,
+                            "target": obj.id, "house": Path(folder).name, "spawn_steps": 0,
+                            "d_0": 0.0, "d_T": 0.0, "source": "target_views"})
+    return out
+
+
+def _approach(model, data, meta, obj, rng, tries: int = 40):
+    """Five (x, y, yaw) poses ending in a view of ``obj`` (see :func:`target_views`)."""
+    lo, hi = np.asarray(obj.bbox_min, float), np.asarray(obj.bbox_max, float)
+    centre = (lo + hi) / 2
+    half = (hi - lo)[:2] / 2
+    boxes = [np.asarray(o["bbox"], float) for o in meta["objects"] if o["category"] != "rug"]
+    rooms = [np.asarray(r["polygon"], float) for r in meta["rooms"]]
+    gids = {mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, g) for g in obj.geoms}
+    geomid = np.zeros(1, np.int32)
+    group = np.array([1, 0, 0, 0, 0, 0], np.uint8)
+
+    def free(p):
+        inside = any(np.all(p >= poly.min(0) + 0.3) and np.all(p <= poly.max(0) - 0.3) for poly in rooms)
+        return inside and not any(b[0][0] - 0.3 < p[0] < b[1][0] + 0.3 and b[0][1] - 0.3 < p[1] < b[1][1] + 0.3
+                                  for b in boxes)
+
+    for _ in range(tries):
+        th = rng.uniform(-math.pi, math.pi)
+        d = np.array([math.cos(th), math.sin(th)])
+        reach = float(np.abs(d) @ half)  # distance from the centre to the bbox edge along d
+        p = centre[:2] + d * (reach + rng.uniform(0.5, 1.5))
+        if not free(p):
+            continue
+        eye = np.array([p[0], p[1], 1.0])
+        aim = np.array([centre[0], centre[1], float(np.clip(centre[2], 0.1, 1.8))])
+        mujoco.mj_ray(model, data, eye, aim - eye, group, 1, -1, geomid)
+        if int(geomid[0]) not in gids:
+            continue
+        face = math.atan2(centre[1] - p[1], centre[0] - p[0])
+        turn = rng.uniform(-math.pi / 6, math.pi / 6)
+        poses = []
+        for k in range(5):
+            back = max(0, 2 - k) * 0.25
+            q = p + d * back if free(p + d * back) else p
+            yaw = face + (turn if k < 4 else rng.uniform(-0.14, 0.14))
+            poses.append((float(q[0]), float(q[1]), yaw))
+        return poses
+    return None

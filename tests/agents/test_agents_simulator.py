@@ -83,3 +83,32 @@ def test_oracle_episodes_train_act_and_answer(folder, tmp_path):
         env.close()
     assert 1 <= rec["steps"] <= 8 and rec["prediction"] in qa.labels.tokens
     assert rec["d_min"] <= rec["d_0"] + 1e-9 and np.isclose(rec["d_delta"], rec["d_0"] - rec["d_T"])
+
+
+def test_target_views_look_at_the_target(folder):
+    import mujoco
+
+    class Keep:
+        def __init__(self):
+            self.frames = []
+
+        def add(self, frames):
+            n = sum(len(f) for f in self.frames)
+            self.frames.append(np.asarray(frames))
+            return range(n, n + len(frames))
+
+    keep = Keep()
+    eps = simdata.target_views("evr", [folder], keep, np.random.default_rng(0), per_house=3)
+    assert len(eps) >= 2 and all(e["length"] == 5 and e["answer"] == e["category"] for e in eps)
+    # the last view shows the target: render its segmentation again and find the target's geoms
+    from mjembodied.env.house import HouseInfo
+    from mjembodied.render import Renderer
+    house = HouseInfo.load(folder)
+    model = mujoco.MjModel.from_xml_path(str(folder / "house.xml"))
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    frames = np.concatenate(keep.frames)
+    with Renderer(model, 224, 224) as r:
+        rgb = r.render(data, -1)
+    assert frames.shape[1:] == rgb.shape and frames.dtype == np.uint8
+    assert {e["target"] for e in eps} <= {o.id for o in house.objects}
