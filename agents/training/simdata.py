@@ -298,7 +298,8 @@ def target_views(task: str, folders, cache, rng: np.random.Generator, per_house:
                             "answer": q.answer if q else obj.category,
                             "question_type": q.type if q else task, "category": obj.category,
                             "target": obj.id, "house": Path(folder).name, "spawn_steps": 0,
-                            "d_0": 0.0, "d_T": 0.0, "source": "target_views"})
+                            "d_0": 0.0, "d_T": 0.0, "source": "target_views",
+                            "poses": [list(v) for v in views]})
     return out
 
 

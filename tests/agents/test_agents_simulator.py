@@ -100,15 +100,23 @@ def test_target_views_look_at_the_target(folder):
     keep = Keep()
     eps = simdata.target_views("evr", [folder], keep, np.random.default_rng(0), per_house=3)
     assert len(eps) >= 2 and all(e["length"] == 5 and e["answer"] == e["category"] for e in eps)
-    # the last view shows the target: render its segmentation again and find the target's geoms
+    # the final view shows the target: its geoms cover part of the segmentation render
+    import math
     from mjembodied.env.house import HouseInfo
     from mjembodied.render import Renderer
     house = HouseInfo.load(folder)
     model = mujoco.MjModel.from_xml_path(str(folder / "house.xml"))
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
-    frames = np.concatenate(keep.frames)
+    cam = mujoco.MjvCamera()
+    cam.type = mujoco.mjtCamera.mjCAMERA_FREE
     with Renderer(model, 224, 224) as r:
-        rgb = r.render(data, -1)
-    assert frames.shape[1:] == rgb.shape and frames.dtype == np.uint8
-    assert {e["target"] for e in eps} <= {o.id for o in house.objects}
+        for ep in eps:
+            x, y, yaw = ep["poses"][-1]
+            cam.lookat[:] = (x + 0.05 * math.cos(yaw), y + 0.05 * math.sin(yaw), 1.0)
+            cam.distance, cam.azimuth, cam.elevation = 0.05, math.degrees(yaw), 0.0
+            seg = r.render(data, cam, mode="segmentation")
+            seg = seg[..., 0] if seg.ndim == 3 else seg
+            ids = {mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, g) for g in house.object(ep["target"]).geoms}
+            assert np.isin(seg, list(ids)).mean() > 0.01, ep["target"]
+    assert np.concatenate(keep.frames).shape[1:] == (224, 224, 3)
