@@ -24,18 +24,36 @@ from ..env.controller import ACTIONS
 
 
 class OracleAgent:
-    """Shortest path (replanned from the actual pose every step), then the true answer."""
+    """The episode's shortest path, then the true answer.
+
+    Follows the task's oracle actions (the T₋N tail) while the robot is where the lattice
+    says it should be; after any deviation (a contact, drift beyond ``tol`` metres / radians)
+    it replans from the actual pose and follows the new plan.
+    """
 
     name = "oracle"
 
+    def __init__(self, tol: float = 0.02):
+        self.tol = float(tol)
+
     def reset(self, env):
         self._task = env.task
-        return {}
+        ep = env.task.episode
+        plan = [ACTIONS.index(a) for a in (ep.oracle_actions or [])]
+        return {"plan": plan, "expect": tuple(ep.spawn_pose)}
 
     def act(self, observation, state):
         task = self._task
-        plan = task.nav.plan(tuple(observation["pose"]), task.episode.targets)
-        return int(plan.actions[0]), state
+        pose = tuple(float(v) for v in observation["pose"])
+        exp = state["expect"]
+        off = max(abs(pose[0] - exp[0]), abs(pose[1] - exp[1]),
+                  abs((pose[2] - exp[2] + np.pi) % (2 * np.pi) - np.pi))
+        if not state["plan"] or off > self.tol:
+            state["plan"] = list(task.nav.plan(pose, task.episode.targets).actions)
+            exp = pose
+        action = int(state["plan"].pop(0))
+        state["expect"] = task.lattice.apply(exp, action)
+        return action, state
 
     def answer(self, observations, state):
         return self._task.episode.answer

@@ -27,5 +27,5 @@ def test_oracle_everywhere(house, task):
             r = res.record
             assert r["stopped"] and r["d_T"] < 1e-6 and r["d_min"] < 1e-6, (house, task, spawn, seed)
             if task != "objectnav":
-                assert r["correct"], (house, task, spawn, seed)
+                assert r["correct"] and r["metrics"]["r_T"] == 1.0, (house, task, spawn, seed)
             assert r["steps"] <= spawn + 2 if task != "evr" else r["steps"] <= spawn + 8
