@@ -9,7 +9,8 @@ An agent has
   given the observations seen so far (the runner passes the last ones); None when the
   task asks nothing.
 
-``get(name, **kw)`` builds ``oracle``, ``random`` or any model name that
+``register(name, factory)`` adds an agent; ``get(name, **kw)`` builds ``oracle``, ``random``,
+a registered agent, or any model name that
 ``mjembodied.agents.load`` knows (a navigator such as ``pacman``, answering with the
 ``qa`` / ``evr`` model).
 """
@@ -123,6 +124,14 @@ class ModelAgent:
 BUILTIN = {"oracle": OracleAgent, "random": RandomAgent}
 
 
+def register(name: str, factory) -> None:
+    """Make ``get(name, **kw)`` (and ``mjembodied episode --agent name``) build
+    ``factory(**kw)``; ``factory`` returns an object with ``reset`` / ``act`` / ``answer``."""
+    if not callable(factory):
+        raise ValueError(f"agent factory for {name!r} must be callable")
+    BUILTIN[str(name)] = factory
+
+
 def available() -> list[str]:
     names = list(BUILTIN)
     try:
@@ -135,7 +144,7 @@ def available() -> list[str]:
 
 def get(name: str, seed: int = 0, **kwargs):
     """Build the agent ``name`` (``oracle``, ``random``, or a trained navigator)."""
-    if name == "random":
+    if name == "random" and BUILTIN.get("random") is RandomAgent:
         return RandomAgent(seed=seed, **kwargs)
     if name in BUILTIN:
         return BUILTIN[name](**kwargs)

@@ -59,6 +59,31 @@ def test_random_agent_and_unknown_agent():
         env.close()
     with pytest.raises(ValueError, match="did you mean"):
         get("oracel")
+    from mjembodied.episode import register
+    from mjembodied.episode.agents import BUILTIN
+
+    class Spinner:
+        name = "spinner"
+
+        def reset(self, env):
+            return 0
+
+        def act(self, observation, state):
+            return (3 if state >= 2 else 1), state + 1
+
+        def answer(self, observations, state):
+            return None
+
+    register("spinner", Spinner)
+    try:
+        env = load("objectnav", house=HOUSE, seed=0, spawn_steps=3, image_size=16)
+        try:
+            r = run_episode(env, get("spinner")).record
+        finally:
+            env.close()
+        assert [t["action"] for t in r["trajectory"][:-1]] == ["left", "left", "stop"]
+    finally:
+        BUILTIN.pop("spinner")
 
 
 def test_episode_cli_writes_json_and_h264_video(tmp_path, capsys):
