@@ -44,7 +44,7 @@ def tensor_bytes(gb: GBuffer) -> int:
     n = sum(t.element_size() * t.nelement() for t in
             (gb.lit, gb.uv, gb.lod, gb.texture, gb.base, gb.depth, gb.segmentation))
     for p in gb.plans.values():
-        n += sum(t.element_size() * t.nelement() for t in (p.rows, p.taps, p.weights))
+        n += p.rows.element_size() * p.rows.nelement()
         for mat in (p.matrix, p.matrix_t):
             n += sum(t.element_size() * t.nelement() for t in
                      (mat.crow_indices(), mat.col_indices(), mat.values()))

@@ -120,20 +120,24 @@ class SamplingPlan:
     For a fixed view the taps and weights do not depend on the texels, so sampling is a
     sparse matrix product whose transpose is the backward pass: this is what makes cached
     re-shading fast. ``rows`` (P,) int64, ascending, are the output rows (flat pixel
-    indices in [0, R)) the P samples land in; each has ``taps.shape[1]`` entries.
+    indices in [0, R)) the P samples land in, each with its non-zero trilinear taps.
     """
 
     def __init__(self, rows: torch.Tensor, taps: torch.Tensor, weights: torch.Tensor,
                  ntexels: int, rows_total: int):
-        self.rows, self.ntexels, self.rows_total = rows, ntexels, rows_total
-        self.k = int(taps.shape[1])
-        if max(rows_total, ntexels) * self.k >= 2**31:
-            raise ValueError("sampling plan too large for int32 indices; use fewer views "
+        nonzero = weights != 0          # magnified / integer-LOD pixels use only 4 taps
+        self._build(rows, nonzero.sum(1), taps[nonzero], weights[nonzero], ntexels, rows_total)
+
+    def _build(self, rows, count, cols, vals, ntexels, rows_total) -> None:
+        if rows_total * 8 >= 2**31 or ntexels >= 2**31:
+            raise ValueError("sampling plan too large for int32 indices; shade fewer views "
                              "per batch")
-        self._cols = taps.reshape(-1).to(torch.int32)   # int32 CSR: smaller and faster
-        self._vals = weights.reshape(-1).float()
+        self.rows, self.ntexels, self.rows_total = rows, ntexels, rows_total
+        self._count = count
+        self._cols = cols.to(torch.int32)                # int32 CSR: smaller and faster
+        self._vals = vals.float()
         per_row = torch.zeros(rows_total, dtype=torch.int32)
-        per_row[rows] = self.k
+        per_row[rows] = count.to(torch.int32)
         crow = torch.cat([torch.zeros(1, dtype=torch.int32),
                           torch.cumsum(per_row, 0, dtype=torch.int32)])
         with warnings.catch_warnings():  # CSR support is "beta" in torch; we rely on matmul
@@ -147,7 +151,7 @@ class SamplingPlan:
         """The (N, R) transpose as CSR, built on first use (the backward pass)."""
         if self._matrix_t is None:
             order = torch.argsort(self._cols)
-            rows = self.rows.to(torch.int32).repeat_interleave(self.k)[order]
+            rows = self.rows.to(torch.int32).repeat_interleave(self._count)[order]
             counts = torch.bincount(self._cols, minlength=self.ntexels)
             crow = torch.cat([torch.zeros(1, dtype=torch.int32),
                               torch.cumsum(counts, 0, dtype=torch.int32)])
@@ -161,11 +165,12 @@ class SamplingPlan:
     @staticmethod
     def concat(plans: list["SamplingPlan"], row_offsets: list[int],
                rows_total: int) -> "SamplingPlan":
-        k = plans[0].k
-        return SamplingPlan(torch.cat([p.rows + o for p, o in zip(plans, row_offsets)]),
-                            torch.cat([p._cols for p in plans]).view(-1, k).long(),
-                            torch.cat([p._vals for p in plans]).view(-1, k), plans[0].ntexels,
-                            rows_total)
+        """One plan for several views' plans of the same texture (rows shifted)."""
+        plan = SamplingPlan.__new__(SamplingPlan)
+        plan._build(torch.cat([p.rows + o for p, o in zip(plans, row_offsets)]),
+                    torch.cat([p._count for p in plans]), torch.cat([p._cols for p in plans]),
+                    torch.cat([p._vals for p in plans]), plans[0].ntexels, rows_total)
+        return plan
 
     def apply(self, texels: torch.Tensor) -> torch.Tensor:
         """(R, C) colours, zero outside ``rows``, from pyramid texels (N, C);
