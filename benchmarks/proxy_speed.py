@@ -56,7 +56,8 @@ def main(argv=None) -> int:
     parser.add_argument("--houses", nargs="*")
     parser.add_argument("--views", type=int, default=12, help="views per house")
     parser.add_argument("--size", type=int, default=224)
-    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--threads", type=int, default=1,
+                        help="torch threads (on a shared 2-core machine 1 is fastest)")
     parser.add_argument("--repeat", type=int, default=5)
     parser.add_argument("--batch", type=int, nargs="*", default=[1, 4, 16])
     parser.add_argument("--seed", type=int, default=0)
