@@ -4,7 +4,7 @@ Prints per-view medians: MuJoCo RGB render (no shadows / MSAA), the proxy's rast
 stage, full G-buffer build, cached re-shade forward + backward for one object texture and
 for the texture covering most of the view, then batched re-shade throughput and memory.
 
-    python benchmarks/proxy_speed.py --threads 2 --views 12 --out /tmp/speed
+    python benchmarks/proxy_speed.py --threads 1 --views 6 --out /tmp/speed
 """
 
 from __future__ import annotations
