@@ -20,10 +20,11 @@ import time
 import numpy as np
 
 
-def measure(task: str, house: str, steps: int, size: int, mode: str, substeps: int):
+def measure(task: str, house: str, steps: int, size: int, mode: str, substeps: int,
+            cull: bool = True):
     from mjembodied.env import load
     env = load(task, house=house, seed=0, spawn_steps=5, image_size=size, action_mode=mode,
-               max_steps=10 ** 6, substeps=substeps)
+               max_steps=10 ** 6, substeps=substeps, frustum_culling=cull)
     t_phys = [0.0]
     t_rend = [0.0]
     physics = env._physics  # the real object (env.physics is a weak proxy)
@@ -79,18 +80,19 @@ def main() -> None:
     ap.add_argument("--size", type=int, default=224)
     ap.add_argument("--substeps", type=int, default=12)
     ap.add_argument("--tasks", default="eqa,objectnav")
+    ap.add_argument("--no-cull", action="store_true", help="render without frustum culling")
     a = ap.parse_args()
     import mjembodied  # noqa: F401  (headless backend)
     from mjembodied.render import backend
     print(f"house {a.house}, {a.size}x{a.size} RGB, {a.steps} steps, {a.substeps} substeps/action, "
-          f"GL backend {backend.current()}")
+          f"GL backend {backend.current()}, frustum culling {'off' if a.no_cull else 'on'}")
     import os
     print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     print(f"{'task':<10}{'actions':<12}{'steps/s':>9}{'ms/step':>9}{'physics':>9}{'render':>9}"
           f"{'python':>9}{'cpu ms':>9}{'1000/cpu':>9}")
     for task in a.tasks.split(","):
         for mode in ("discrete", "continuous"):
-            r = measure(task, a.house, a.steps, a.size, mode, a.substeps)
+            r = measure(task, a.house, a.steps, a.size, mode, a.substeps, not a.no_cull)
             print(f"{r['task']:<10}{r['mode']:<12}{r['steps_per_s']:>9.1f}{r['ms_step']:>9.2f}"
                   f"{r['physics_ms']:>9.2f}{r['render_ms']:>9.2f}{r['python_ms']:>9.2f}"
                   f"{r['cpu_ms']:>9.2f}{1000 / r['cpu_ms']:>9.1f}")

@@ -130,9 +130,24 @@ class Robot(composer.Entity):
     def _build_observables(self):
         return RobotObservables(self)
 
-    def attach_renderer(self, physics, renderer) -> None:
+    def attach_renderer(self, physics, renderer, frustum_culling: bool = True) -> None:
+        """Render the ``ego`` camera with ``renderer``. ``frustum_culling`` leaves geoms whose
+        bounding sphere lies outside the view out of the scene (pixel-identical images, less
+        work for the software rasteriser)."""
+        import mujoco
+        import numpy as np
         self._renderer = renderer
         self._cam = physics.model.name2id(f"{self._mjcf_root.model}/ego", "camera")
+        self._cull = bool(frustum_culling)
+        self._hidden_group = 5
+        self._option = mujoco.MjvOption()
+        self._option.geomgroup[self._hidden_group] = 0
+        m = physics.model.ptr
+        tan_v = math.tan(math.radians(float(m.cam_fovy[self._cam])) / 2)
+        self._tan = (tan_v * renderer.width / renderer.height, tan_v)
+        self._sec = (math.sqrt(1 + self._tan[0] ** 2), math.sqrt(1 + tan_v ** 2))
+        self._cullable = (m.geom_rbound > 0) & (m.geom_group < 3)  # planes are unbounded
+        self._np = np
         self._qadr = [int(physics.model.jnt_qposadr[physics.model.name2id(
             f"{self._mjcf_root.model}/{n}", "joint")]) for n in ("base_x", "base_y", "base_yaw")]
 
@@ -141,7 +156,23 @@ class Robot(composer.Entity):
         int32 (H, W) geom ids (-1 background)."""
         if self._renderer is None:
             raise RuntimeError("no renderer attached: the robot renders inside a task's environment")
-        return self._renderer.render(physics.data.ptr, self._cam, mode)
+        if not self._cull:
+            return self._renderer.render(physics.data.ptr, self._cam, mode)
+        np = self._np
+        m, d = physics.model.ptr, physics.data.ptr
+        rot = d.cam_xmat[self._cam].reshape(3, 3)       # columns: camera x, y, -view
+        rel = d.geom_xpos - d.cam_xpos[self._cam]
+        x, y, z = rel @ rot[:, 0], rel @ rot[:, 1], -(rel @ rot[:, 2])
+        rb = m.geom_rbound
+        out = (z < -rb) | (np.abs(x) - rb * self._sec[0] > z * self._tan[0]) | \
+              (np.abs(y) - rb * self._sec[1] > z * self._tan[1])
+        hide = np.flatnonzero(out & self._cullable)
+        saved = m.geom_group[hide].copy()
+        m.geom_group[hide] = self._hidden_group
+        try:
+            return self._renderer.render(d, self._cam, mode, scene_option=self._option)
+        finally:
+            m.geom_group[hide] = saved
 
     def pose(self, physics):
         """(x, y, yaw) float64 (3,), yaw wrapped to [-pi, pi)."""

@@ -139,3 +139,21 @@ def test_spawn_longer_than_any_path_is_a_clear_error_and_recoverable():
         assert ts.first() and len(e.task.episode.oracle_actions) == 6  # 5 actions + stop
     finally:
         e.close()
+
+
+def test_frustum_culling_is_pixel_identical():
+    kw = dict(house="eval_10001", seed=0, spawn_steps=3, image_size=64, segmentation=True)
+    a, b = load("objectnav", frustum_culling=True, **kw), load("objectnav", frustum_culling=False, **kw)
+    try:
+        a.reset(), b.reset()
+        for pose in [(2.0, 2.0, 0.0), (4.0, 4.0, 1.5), (6.0, 3.0, 3.0), (3.0, 6.0, -1.5)]:
+            for e in (a, b):
+                e.task.set_pose(e.physics, pose)
+                e.physics.forward()
+            for mode in ("rgb", "segmentation"):
+                np.testing.assert_array_equal(a.task.render(a.physics, mode), b.task.render(b.physics, mode))
+        groups = a.physics.model.geom_group.copy()
+        a.task.render(a.physics)
+        np.testing.assert_array_equal(a.physics.model.geom_group, groups)  # restored
+    finally:
+        a.close(), b.close()

@@ -65,7 +65,7 @@ class HouseTask(composer.Task):
                  max_steps: int = 100, camera_fovy: float = 60.0, camera_height: float = 1.0,
                  forward_step: float = 0.25, turn_degrees: float = 30.0, substeps: int = 12,
                  timestep: float = 0.02, view_radius: float = 1.0, success_distance: float = 0.5,
-                 shadows: bool = False):
+                 shadows: bool = False, frustum_culling: bool = True):
         if action_mode not in ("discrete", "continuous"):
             raise ValueError(f"action_mode must be 'discrete' or 'continuous', got {action_mode!r}")
         self.house_dir = resolve_house(house)
@@ -83,6 +83,7 @@ class HouseTask(composer.Task):
         self.success_distance = float(success_distance)
         self.view_radius = float(view_radius)
         self.shadows = bool(shadows)
+        self.frustum_culling = bool(frustum_culling)
         self.action_config = ActionConfig(forward_step, math.radians(turn_degrees), int(substeps))
         self.lattice = Lattice(forward_step, math.radians(turn_degrees))
         self.robot_config = RobotConfig(camera_height=camera_height, camera_fovy=camera_fovy)
@@ -121,7 +122,7 @@ class HouseTask(composer.Task):
         self._renderer.scene.flags[_rnd("mjRND_SHADOW")] = self.shadows
         self._renderer.scene.flags[_rnd("mjRND_REFLECTION")] = False
         self._renderer.scene.flags[_rnd("mjRND_SKYBOX")] = False
-        self._robot.attach_renderer(physics, self._renderer)
+        self._robot.attach_renderer(physics, self._renderer, self.frustum_culling)
         names = ("base_x", "base_y", "base_yaw")
         adr = [int(physics.model.jnt_qposadr[physics.model.name2id(f"robot/{n}", "joint")]) for n in names]
         act = [physics.model.name2id(f"robot/{n}", "actuator") for n in ("forward", "lateral", "yaw")]
