@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..env.controller import ACTIONS, STOP
+from ..env.controller import STOP
 from .metrics import episode_metrics
 
 

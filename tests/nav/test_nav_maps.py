@@ -5,12 +5,11 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-import mujoco
+import mjembodied  # noqa: F401  (first: headless GL backend before mujoco loads)
 import numpy as np
 import pytest
 from dm_control import mjcf
 
-import mjembodied  # noqa: F401  (headless GL backend before mujoco renders)
 from mjembodied.env.house import HouseInfo
 from mjembodied.env.robot import Robot
 from mjembodied.nav.planner import FORWARD, STOP, Lattice
