@@ -11,10 +11,11 @@ class HouseArena(composer.Arena):
     """A house folder as the root entity; physics and visual settings are set here.
 
     ``timestep`` (s) and the ``implicitfast`` integrator suit the velocity-actuated base;
-    off-screen MSAA is off and the shadow map small (CPU rendering).
+    off-screen MSAA is off (CPU rendering); ``shadowsize`` overrides the house's shadow map.
     """
 
-    def _build(self, house_dir, timestep: float = 0.02, name: str | None = None):
+    def _build(self, house_dir, timestep: float = 0.02, name: str | None = None,
+               shadowsize: int | None = None):
         house_dir = Path(house_dir)
         try:
             self._mjcf_root = mjcf.from_path(str(house_dir / "house.xml"))
@@ -28,6 +29,7 @@ class HouseArena(composer.Arena):
         opt.gravity = [0, 0, -9.81]
         vis = self._mjcf_root.visual
         vis.quality.offsamples = 0
-        vis.quality.shadowsize = 1024
+        if shadowsize is not None:  # only when shadows are wanted; the house's value otherwise
+            vis.quality.shadowsize = int(shadowsize)
         vis.map.znear = 0.01
         self.house_dir = house_dir

@@ -87,7 +87,8 @@ class HouseTask(composer.Task):
         self.action_config = ActionConfig(forward_step, math.radians(turn_degrees), int(substeps))
         self.lattice = Lattice(forward_step, math.radians(turn_degrees))
         self.robot_config = RobotConfig(camera_height=camera_height, camera_fovy=camera_fovy)
-        self._arena = HouseArena(self.house_dir, timestep=timestep, name=self.house.name)
+        self._arena = HouseArena(self.house_dir, timestep=timestep, name=self.house.name,
+                                 shadowsize=1024 if shadows else None)
         self._robot = Robot(self.robot_config)
         self._arena.attach(self._robot)
         self.set_timesteps(control_timestep=timestep * substeps, physics_timestep=timestep)
