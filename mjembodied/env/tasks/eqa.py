@@ -11,6 +11,11 @@ the question's target object along the oracle path, navigates, stops, and answer
   step limit ends the episode first, the last step's ``answer`` counts.
 - Reward: 1.0 on the last step if the answer is right, else 0.0. Discount: 0 when the agent
   stops, 1 at the step limit.
+
+The shipped answer prior (``mjembodied/env/data/answer_prior.json``) counts the answers of
+every template question over the generated training houses, seeds 0..299 (never the
+evaluation seeds); rebuild it after generator changes with
+``python -m mjembodied.env.questions --seeds 0:300 --out mjembodied/env/data/answer_prior.json``.
 """
 
 from __future__ import annotations
