@@ -32,6 +32,8 @@ _TEXEL_ATTRS = ("builtin", "rgb1", "rgb2", "mark", "markrgb", "random", "width",
 _FILE_TAGS = {"mesh": "meshdir", "skin": "meshdir", "hfield": "texturedir",
               "texture": "texturedir"}
 IMAGE_FORMATS = ("png", "jpeg", "jpg")
+_UMASK = os.umask(0)
+os.umask(_UMASK)
 # Files that belong to a scene folder without being referenced by the MJCF.
 SIDECARS = ("house.json",)
 
@@ -54,6 +56,7 @@ def write_atomic(path: Path, write) -> None:
     os.close(fd)
     try:
         write(tmp)
+        os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; give the usual file mode
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
