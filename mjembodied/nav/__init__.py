@@ -1,0 +1,1 @@
+"""Navigation: occupancy map from collision geometry, geodesic distances, oracle planner, T-N spawns."""
