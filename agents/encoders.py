@@ -85,22 +85,26 @@ ENCODERS = {"eqa_cnn": EQACNN, "vgg": VGGEncoder}
 
 
 def build_encoder(kind: str) -> _Encoder:
+    """``kind``: an architecture name, optionally ``ARCH/VARIANT`` (a pre-training variant of
+    the same architecture, e.g. ``eqa_cnn/color``)."""
+    kind = kind.split("/")[0]
     if kind not in ENCODERS:
         raise ValueError(f"unknown encoder {kind!r}; choose from {sorted(ENCODERS)}")
     return ENCODERS[kind]()
 
 
 def feature_dim(kind: str) -> int:
-    c, h, w = ENCODERS[kind].out_shape
+    c, h, w = ENCODERS[kind.split("/")[0]].out_shape
     return c * h * w
 
 
 class MultitaskDecoder(nn.Module):
     """Pre-training heads over the encoder's last map ``(N, C, h, w)``; outputs at ``out_size``²:
-    ``seg`` logits ``(N, num_classes, s, s)``, ``depth`` ``(N, 1, s, s)`` (metres / max_depth,
+    ``seg`` logits ``(N, num_classes, s, s)``, optional ``color`` logits ``(N, num_colors, s, s)``
+    (palette colour of object parts), ``depth`` ``(N, 1, s, s)`` (metres / max_depth,
     sigmoid), ``rgb`` ``(N, 3, s, s)`` in [0, 1]."""
 
-    def __init__(self, in_channels: int, num_classes: int, out_size: int = 56):
+    def __init__(self, in_channels: int, num_classes: int, out_size: int = 56, num_colors: int = 0):
         super().__init__()
         self.out_size = out_size
         self.trunk = nn.Sequential(nn.Conv2d(in_channels, 64, 1), nn.ReLU(inplace=True))
@@ -109,12 +113,16 @@ class MultitaskDecoder(nn.Module):
         self.seg = nn.Conv2d(32, num_classes, 1)
         self.depth = nn.Conv2d(32, 1, 1)
         self.rgb = nn.Conv2d(32, 3, 1)
+        self.color = nn.Conv2d(32, num_colors, 1) if num_colors else None
 
     def forward(self, fmap: torch.Tensor) -> dict[str, torch.Tensor]:
         x = self.trunk(fmap)
         x = F.interpolate(x, size=(self.out_size // 2,) * 2, mode="bilinear", align_corners=False)
         x = F.interpolate(self.up(x), size=(self.out_size,) * 2, mode="bilinear", align_corners=False)
-        return {"seg": self.seg(x), "depth": torch.sigmoid(self.depth(x)), "rgb": torch.sigmoid(self.rgb(x))}
+        out = {"seg": self.seg(x), "depth": torch.sigmoid(self.depth(x)), "rgb": torch.sigmoid(self.rgb(x))}
+        if self.color is not None:
+            out["color"] = self.color(x)
+        return out
 
 
 class QuestionEncoder(nn.Module):

@@ -21,7 +21,7 @@ def label_of(model, ep: dict) -> str:
 
 
 def _tensors(model, episodes, feats):
-    kind = model.config["encoder"]
+    kind = model.config.get("pretraining", model.config["encoder"])
     rows = torch.tensor([last_frames(ep) for ep in episodes])
     x = feats[kind][rows].float() if model.kind != "qa-question-only" else torch.zeros(len(episodes), 1, 1)
     y = torch.tensor([model.labels.index.get(label_of(model, ep), -100) for ep in episodes])

@@ -40,12 +40,13 @@ TASK_OF = {"navigator": "eqa", "qa": "eqa", "qa-question-only": "eqa", "evr": "e
 class Pipeline:
     def __init__(self, data_dir, train_houses: int = 40, val_houses: int = 6, seed: int = 0,
                  pretrain_epochs: int = 4, pretrain_views: int = 60, view_houses: int = 120,
-                 log=print):
+                 color: bool = False, log=print):
         self.dir = Path(data_dir)
         self.dir.mkdir(parents=True, exist_ok=True)
         self.n_train, self.n_val, self.seed = train_houses, val_houses, seed
         self.pretrain_epochs, self.pretrain_views = pretrain_epochs, pretrain_views
         self.view_houses = view_houses
+        self.color = color
         self.log = log
 
     # ---- stages ---------------------------------------------------------------------
@@ -65,7 +66,7 @@ class Pipeline:
         return prior
 
     def encoder(self, kind: str) -> dict:
-        path = self.dir / f"encoder_{kind}.pt"
+        path = self.dir / f"encoder_{kind.replace('/', '+')}.pt"
         if path.is_file():
             return torch.load(path, map_location="cpu", weights_only=True)["state_dict"]
         t0 = time.time()
@@ -74,7 +75,7 @@ class Pipeline:
         val = simdata.pretrain_views(self.houses("val"), max(8, self.pretrain_views // 4),
                                      np.random.default_rng([self.seed, 2]))
         state, history = pretrain_encoder(kind, data, len(data["classes"]), epochs=self.pretrain_epochs,
-                                          seed=self.seed, resume_path=self.dir / f"encoder_{kind}.resume.pt",
+                                          seed=self.seed, resume_path=self.dir / f"encoder_{kind.replace('/', '+')}.resume.pt",
                                           val=val, log=self.log)
         blob = {"state_dict": state, "history": history, "classes": list(data["classes"]),
                 "seconds": time.time() - t0}
@@ -140,7 +141,7 @@ class Pipeline:
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
         kind, arch = registry.MODELS[name]
-        enc = arch["encoder"]
+        enc = feature_key(name, self.color)
         task = TASK_OF[kind]
         train, val = self.episodes(task, "train", enc), self.episodes(task, "val", enc)
         words = Vocab.for_words(ep["question"] for ep in train.episodes).tokens
@@ -152,6 +153,7 @@ class Pipeline:
         model = registry.build(name, words=words, labels=labels, train_houses=self.n_train,
                                seed=self.seed, encoder_frozen=True)
         model.encoder.load_state_dict(self.encoder(enc))
+        model.config["pretraining"] = enc
         epochs = epochs or EPOCHS[kind]
         t0 = time.time()
         resume = out / f"{name}.resume.pt"
@@ -163,7 +165,9 @@ class Pipeline:
                 self.log(f"DAgger round {r + 1}: {len(train)} episodes")
                 history += train_navigator(model, train, val, epochs=max(epochs // 2, 1), seed=self.seed + r + 1,
                                            resume_path=out / f"{name}.dagger{r}.resume.pt", log=self.log)
-            val_metrics = {k: v for k, v in history[-1].items() if k.startswith("val_")}
+            kept = max(history, key=lambda h: h.get("val_plan_acc", 0.0))  # the weights kept
+            val_metrics = {k: v for k, v in kept.items() if k.startswith("val_")}
+            val_metrics["epoch"] = kept["epoch"]
         else:  # answerers also learn from target views on more training houses
             train = train.merged(self.views(task, "train", enc))
             history = train_answerer(model, train, val, epochs=epochs, seed=self.seed,
@@ -192,3 +196,11 @@ def answer_prior(episodes) -> dict:
         overall[ep["answer"]] += 1
     return {"by_text": {k: dict(v) for k, v in by_text.items()},
             "by_type": {k: dict(v) for k, v in by_type.items()}, "overall": dict(overall)}
+
+
+def feature_key(name: str, color: bool = False) -> str:
+    """Which pre-trained encoder a model uses: the plain one of its architecture, or for the
+    answerers with ``color`` the colour-aware ``ARCH/color`` variant (pre-training also
+    predicts each object part's palette colour)."""
+    kind, arch = registry.MODELS[name]
+    return arch["encoder"] + "/color" if color and kind != "navigator" else arch["encoder"]

@@ -1,6 +1,8 @@
 """Pre-train a visual encoder once on simulator supervision (as the EQA code does):
 semantic segmentation (object category / structure class per pixel), depth, and RGB
-reconstruction, all predicted at 56×56 from the encoder's last feature map.
+reconstruction, all predicted at 56×56 from the encoder's last feature map. The variant
+``ARCH/color`` also predicts each object part's palette colour per pixel (for the answerers,
+whose colour questions need it).
 
 Data: ``rgb`` uint8 ``(N, 224, 224, 3)``, ``seg`` int64 ``(N, 56, 56)`` class ids (−1 =
 ignore), ``depth`` float32 ``(N, 56, 56)`` metres.
@@ -19,18 +21,20 @@ MAX_DEPTH = 10.0
 
 
 class _Pretrainer(torch.nn.Module):
-    def __init__(self, kind: str, num_classes: int):
+    def __init__(self, kind: str, num_classes: int, num_colors: int = 0):
         super().__init__()
         self.encoder = build_encoder(kind)
-        self.decoder = MultitaskDecoder(self.encoder.out_shape[0], num_classes)
+        self.decoder = MultitaskDecoder(self.encoder.out_shape[0], num_classes, num_colors=num_colors)
 
     def forward(self, frames):
         return self.decoder(self.encoder(frames))
 
 
-def _losses(out, rgb, seg, depth):
+def _losses(out, rgb, seg, depth, color=None):
     small = F.interpolate(rgb, size=out["rgb"].shape[-2:], mode="area")
     l_seg = F.cross_entropy(out["seg"], seg, ignore_index=-1)
+    if color is not None and "color" in out and (color >= 0).any():
+        l_seg = l_seg + F.cross_entropy(out["color"], color, ignore_index=-1)
     l_depth = F.l1_loss(out["depth"][:, 0], (depth / MAX_DEPTH).clamp(0, 1))
     l_rgb = F.l1_loss(out["rgb"], small)
     return l_seg, l_depth, l_rgb
@@ -42,7 +46,8 @@ def pretrain_encoder(kind: str, data: dict, num_classes: int, epochs: int = 4, b
     """Train ``kind`` encoder + decoder on ``data``; returns (encoder state dict, history).
     ``val``: held-out data in the same layout, for segmentation pixel accuracy per epoch."""
     torch.manual_seed(seed)  # initial weights: fixed by the seed
-    net = _Pretrainer(kind, num_classes)
+    colors = kind.endswith("/color")  # variant that also predicts the palette colour per pixel
+    net = _Pretrainer(kind, num_classes, len(data["colors"]) if colors else 0)
     opt = torch.optim.Adam(net.parameters(), lr=lr)
     n = len(data["rgb"])
 
@@ -51,8 +56,9 @@ def pretrain_encoder(kind: str, data: dict, num_classes: int, epochs: int = 4, b
         for i in range(0, n, batch):
             idx = order[i:i + batch]
             rgb = as_frames(torch.as_tensor(data["rgb"][idx.numpy()]))
+            color = torch.as_tensor(data["color"][idx.numpy()]).long() if colors else None
             l_seg, l_depth, l_rgb = _losses(net(rgb), rgb, torch.as_tensor(data["seg"][idx.numpy()]).long(),
-                                            torch.as_tensor(data["depth"][idx.numpy()]).float())
+                                            torch.as_tensor(data["depth"][idx.numpy()]).float(), color)
             opt.zero_grad()
             (l_seg + l_depth + l_rgb).backward()
             opt.step()

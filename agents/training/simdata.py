@@ -56,6 +56,23 @@ def seg_classes() -> list[str]:
     return sorted(str(c).replace("_", " ") for c in CATEGORIES) + list(STRUCTURE)
 
 
+def color_names() -> list[str]:
+    from mjembodied.houses.palette import NAMES
+    return list(NAMES)
+
+
+def geom_colors(model: mujoco.MjModel, meta: dict) -> np.ndarray:
+    """int64 ``(ngeom + 1,)``: palette colour id of each object's main (coloured) geom, −1 for
+    every other geom and the background."""
+    index = {c: i for i, c in enumerate(color_names())}
+    out = np.full(model.ngeom + 1, -1, dtype=np.int64)
+    for obj in meta["objects"]:
+        g = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"{obj['id']}.main")
+        if g >= 0 and obj.get("color") in index:
+            out[g] = index[obj["color"]]
+    return out
+
+
 def geom_classes(model: mujoco.MjModel, meta: dict, classes: list[str]) -> np.ndarray:
     """int64 ``(ngeom + 1,)``: class id of each geom (last entry: background → −1)."""
     index = {c: i for i, c in enumerate(classes)}
@@ -100,18 +117,19 @@ def _free_points(meta: dict, rng: np.random.Generator, n: int, margin: float = 0
 def pretrain_views(folders, per_house: int, rng: np.random.Generator) -> dict:
     """Egocentric views (camera 1.0 m up, 60° fovy; 70 % facing an object within 4 m, the
     rest a random heading) at free spots of each
-    house: ``rgb`` uint8 (N, 224, 224, 3), ``seg`` int64 (N, 56, 56), ``depth`` float32
-    (N, 56, 56) metres, and the ``classes`` list."""
+    house: ``rgb`` uint8 (N, 224, 224, 3), ``seg`` int64 (N, 56, 56) class ids, ``color`` int64
+    (N, 56, 56) palette colour of object main parts (−1 elsewhere), ``depth`` float32
+    (N, 56, 56) metres, and the ``classes`` / ``colors`` name lists."""
     from mjembodied.render import Renderer
 
     classes = seg_classes()
-    rgbs, segs, depths = [], [], []
+    rgbs, segs, depths, colors = [], [], [], []
     for folder in tqdm(list(folders), desc="pre-training views", unit="house", leave=False):
         meta = json.loads((Path(folder) / "house.json").read_text())
         model = mujoco.MjModel.from_xml_path(str(Path(folder) / "house.xml"))
         data = mujoco.MjData(model)
         mujoco.mj_forward(model, data)
-        lut = geom_classes(model, meta, classes)
+        lut, clut = geom_classes(model, meta, classes), geom_colors(model, meta)
         cam = mujoco.MjvCamera()
         cam.type = mujoco.mjtCamera.mjCAMERA_FREE
         with Renderer(model, VIEW_SIZE, VIEW_SIZE) as r:
@@ -130,9 +148,12 @@ def pretrain_views(folders, per_house: int, rng: np.random.Generator) -> dict:
                 seg = r.render(data, cam, mode="segmentation")
                 seg = seg[..., 0] if seg.ndim == 3 else seg
                 s = VIEW_SIZE // TARGET_SIZE
-                segs.append(lut[np.where(seg >= 0, seg, model.ngeom)][s // 2::s, s // 2::s])
+                gid = np.where(seg >= 0, seg, model.ngeom)[s // 2::s, s // 2::s]
+                segs.append(lut[gid])
+                colors.append(clut[gid])
                 depths.append(depth.reshape(TARGET_SIZE, s, TARGET_SIZE, s).mean((1, 3)).astype(np.float32))
-    return {"rgb": np.stack(rgbs), "seg": np.stack(segs), "depth": np.stack(depths), "classes": classes}
+    return {"rgb": np.stack(rgbs), "seg": np.stack(segs), "depth": np.stack(depths),
+            "color": np.stack(colors), "classes": classes, "colors": color_names()}
 
 
 def answer_prior(folders):

@@ -32,6 +32,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--val-houses", type=int, default=6, help="validation houses (default 6)")
     parser.add_argument("--view-houses", type=int, default=120,
                         help="qa/evr: training houses for extra target-view examples (default 120)")
+    parser.add_argument("--color-pretraining", action="store_true",
+                        help="qa/evr: use an encoder pre-trained to also predict object colours")
     parser.add_argument("--epochs", type=int, help="training epochs (default: per model)")
     parser.add_argument("--pretrain-epochs", type=int, default=4, help="encoder pre-training epochs")
     parser.add_argument("--pretrain-views", type=int, default=60, help="pre-training views per house")
@@ -57,7 +59,7 @@ def run(args) -> int:
     pipe = Pipeline(args.data or f"{args.out}/data", train_houses=args.train_houses,
                     val_houses=args.val_houses, seed=args.seed,
                     pretrain_epochs=args.pretrain_epochs, pretrain_views=args.pretrain_views,
-                    view_houses=args.view_houses)
+                    view_houses=args.view_houses, color=args.color_pretraining)
     result = pipe.train(args.model, args.out, epochs=args.epochs, dagger_rounds=args.dagger_rounds,
                         dagger_houses=args.dagger_houses)
     result["args"] = {k: v for k, v in vars(args).items() if not k.startswith("_")}
