@@ -20,7 +20,12 @@ from .palette import rgb
 
 OBJECT_KEYS = ("id", "category", "color", "room", "pos", "bbox", "geoms", "textures", "on", "next_to")
 ROOM_KEYS = ("id", "type", "polygon", "doors")
-_DIR_OF = {"mesh": "meshdir", "skin": "meshdir", "texture": "texturedir", "hfield": "texturedir"}
+# MJCF elements whose ``file*`` attributes are resolved against a compiler directory
+# (anything else with a ``file*`` attribute, e.g. ``<model file>``, against ``assetdir``)
+_DIR_OF = {"mesh": "meshdir", "skin": "meshdir", "flexcomp": "meshdir", "texture": "texturedir",
+           "hfield": "texturedir"}
+# every MJCF attribute that names a file: ``file`` and the six cube-texture faces
+_FILE_ATTRS = ("file", "fileright", "fileleft", "fileup", "filedown", "filefront", "fileback")
 
 
 @dataclass(frozen=True)
@@ -75,21 +80,28 @@ def validate(folder) -> HouseInfo:
     except ET.ParseError as e:
         raise ValueError(f"{xml_path}: invalid XML ({e})") from None
     xroot = tree.getroot()
-    if xroot.find(".//include") is not None:
-        raise ValueError(f"{xml_path}: <include> is not allowed in a house folder")
-    comp = xroot.find("compiler")
+    for tag in ("include", "model"):  # nested MJCF files could reach outside the folder
+        if xroot.find(f".//{tag}") is not None:
+            raise ValueError(f"{xml_path}: <{tag}> is not allowed in a house folder; inline its "
+                             "contents into house.xml")
+    comps = xroot.findall(".//compiler")
+    if len(comps) > 1:
+        raise ValueError(f"{xml_path}: {len(comps)} <compiler> elements; a house folder uses at most one")
+    comp = comps[0] if comps else None
     dirs = {k: (comp.get(k) if comp is not None else None) or "" for k in ("assetdir", "meshdir", "texturedir")}
     names = {"geom": set(), "texture": set()}
     for el in xroot.iter():
         if el.tag in names and el.get("name"):
             names[el.tag].add(el.get("name"))
-        if el.tag in _DIR_OF and el.get("file"):
-            base = dirs[_DIR_OF[el.tag]] or dirs["assetdir"]
-            rel = str(Path(base) / el.get("file")) if base else el.get("file")
+        for attr in _FILE_ATTRS:
+            if not el.get(attr):
+                continue
+            base = dirs[_DIR_OF.get(el.tag, "assetdir")] or dirs["assetdir"]
+            rel = str(Path(base) / el.get(attr)) if base else el.get(attr)
             try:
                 target = inside(root, rel)
             except ValueError:
-                raise ValueError(f"{xml_path.name}: <{el.tag} name={el.get('name')!r}> file {rel!r} "
+                raise ValueError(f"{xml_path.name}: <{el.tag} name={el.get('name')!r}> {attr} {rel!r} "
                                  f"points outside the house folder {root}; house files must live "
                                  "inside their folder") from None
             if not target.is_file():

@@ -109,6 +109,28 @@ def test_path_outside_folder_is_refused(house_dir, bad, tmp_path):
         houses.validate(house_dir)
 
 
+@pytest.mark.parametrize("element", [
+    '<texture name="sky" type="skybox" fileright="../outside.png" fileleft="textures/{t}" '
+    'fileup="textures/{t}" filedown="textures/{t}" filefront="textures/{t}" fileback="textures/{t}"/>',
+    '<texture name="far" type="2d" file="x.png"/></asset><compiler texturedir="/etc"/><asset>',
+])
+def test_other_file_attributes_outside_folder_are_refused(house_dir, element, tmp_path):
+    """Cube-texture faces and compiler directories are checked like ``file``, before MuJoCo reads them."""
+    tex = sorted((house_dir / "textures").glob("*.png"))[0].name
+    (tmp_path / "outside.png").write_bytes((house_dir / "textures" / tex).read_bytes())
+    xml = (house_dir / "house.xml").read_text()
+    (house_dir / "house.xml").write_text(xml.replace("<asset>", "<asset>" + element.format(t=tex), 1))
+    with pytest.raises(ValueError, match="points outside the house folder|<compiler> elements"):
+        houses.validate(house_dir)
+
+
+def test_nested_mjcf_is_refused(house_dir):
+    xml = (house_dir / "house.xml").read_text()
+    (house_dir / "house.xml").write_text(xml.replace("<asset>", '<asset><model name="m" file="house.xml"/>', 1))
+    with pytest.raises(ValueError, match="<model> is not allowed"):
+        houses.validate(house_dir)
+
+
 def test_json_names_missing_geom_and_texture(house_dir):
     _edit_json(house_dir, lambda m: m["objects"][0]["textures"].append(m["objects"][0]["id"] + ".extra"))
     with pytest.raises(ValueError, match="does not define"):
