@@ -30,7 +30,7 @@ def test_colors_visibly_true(built_fast):
         m, j, bb = hc.check_colors(b)
         matched, judged, bad = matched + m, judged + j, bad + bb
     assert judged >= 40, judged
-    assert matched / judged >= 0.9, f"{matched}/{judged} colours true; wrong: {bad[:10]}"
+    assert matched / judged >= 0.95, f"{matched}/{judged} colours true; wrong: {bad[:10]}"
 
 
 def test_variety(built_fast):
