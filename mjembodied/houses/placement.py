@@ -211,170 +211,199 @@ def place_room(placer: RoomPlacer, all_objects: list, tries: int = 60) -> None:
     for category, lo, hi in ROOM_CONTENTS[placer.room.type]:
         n = int(rng.integers(lo, hi + 1))
         for _ in range(n):
-            cat = get(category)
             o = placer.make(category)
-            ok = _place_one(placer, o, cat, all_objects, tries)
-            if ok:
+            if _PLACE[get(category).placement](placer, o, all_objects, tries):
                 o.id = _ids(placer.counters, category)
                 placer.objects.append(o)
                 all_objects.append(o)
 
 
-def _place_one(placer: RoomPlacer, o: Placed, cat, all_objects, tries) -> bool:
-    rng = placer.rng
-    room_objs = placer.objects
-    x0, y0, x1, y1 = placer.inner
-    kind = cat.placement
-    if kind == "rug":
-        rugs = [r for r in room_objs if r.category == "rug"]
-        if rugs:
-            r = rugs[0]
-            box = r.bbox
-            o.on = r.id
-            for _ in range(tries):
-                yaw = r.yaw + 90 * int(rng.integers(2)) * 2
-                cx = (box[0, 0] + box[1, 0]) / 2 + float(rng.uniform(-0.2, 0.2))
-                cy = (box[0, 1] + box[1, 1]) / 2 + float(rng.uniform(-0.2, 0.2))
-                placer.at(o, (cx, cy, box[1, 2]), yaw)
-                if _within(o.bbox, box) and placer.fits(o, all_objects):
-                    return True
-            o.on = "floor"
-        kind = "center"
-    if kind in ("wall", "corner"):
+# One function per ``Category.placement`` kind: ``(placer, o, all_objects, tries) -> bool``
+# tries up to ``tries`` poses for ``o`` and leaves it at the first that fits.
+
+def _on_rug(placer, o, all_objects, tries) -> bool:
+    """On the room's rug (coffee tables), else in the room centre."""
+    rugs = [r for r in placer.objects if r.category == "rug"]
+    if rugs:
+        r = rugs[0]
+        box = r.bbox
+        o.on = r.id
         for _ in range(tries):
-            side = int(rng.integers(4))
-            t = float(rng.random()) if kind == "wall" else float(rng.integers(2))
-            placer.against_wall(o, side, t)
-            if placer.fits(o, all_objects):
-                return True
-        return False
-    if kind == "center":
-        long_x = (x1 - x0) >= (y1 - y0)
-        for _ in range(tries):
-            yaw = (0 if long_x else 90) + 180 * int(rng.integers(2))
-            if o.hi[0] - o.lo[0] < o.hi[1] - o.lo[1]:
-                yaw += 90
-            cx = (x0 + x1) / 2 + float(rng.uniform(-0.5, 0.5))
-            cy = (y0 + y1) / 2 + float(rng.uniform(-0.5, 0.5))
-            placer.at(o, (cx, cy, 0.0), yaw)
-            if placer.fits(o, all_objects):
-                return True
-        return False
-    if kind == "free":
-        for _ in range(tries):
-            w, d = placer.footprint(o, 0)
-            cx = float(rng.uniform(x0 + 0.5, x1 - 0.5))
-            cy = float(rng.uniform(y0 + 0.5, y1 - 0.5))
-            ang = np.degrees(np.arctan2((y0 + y1) / 2 - cy, (x0 + x1) / 2 - cx))
-            yaw = int(round((ang - 90) / 90.0)) * 90  # front (+y local) toward the room centre
-            placer.at(o, (cx, cy, 0.0), yaw)
-            if placer.fits(o, all_objects):
-                return True
-        return False
-    if kind == "around":
-        sups = [s for s in room_objs if s.category in cat.supports]
-        for _ in range(tries):
-            if not sups:
-                return False
-            s = sups[int(rng.integers(len(sups)))]
-            box = s.bbox
-            if s.category == "desk":
-                sides = [((s.yaw // 90) + 2) % 4]  # the desk's front
-            else:
-                sides = [0, 1, 2, 3]
-            side = sides[int(rng.integers(len(sides)))]
-            # chair faces the support: side k of the support means the chair stands beyond it
-            front = o.hi[1]
-            t = float(rng.uniform(0.15, 0.85))
-            if side in (0, 2):  # south / north of the support
-                cx = box[0, 0] + t * (box[1, 0] - box[0, 0])
-                cy = box[0, 1] - front - 0.04 if side == 0 else box[1, 1] + front + 0.04
-                yaw = 0 if side == 0 else 180
-            else:
-                cy = box[0, 1] + t * (box[1, 1] - box[0, 1])
-                cx = box[1, 0] + front + 0.04 if side == 1 else box[0, 0] - front - 0.04
-                yaw = 90 if side == 1 else 270
-            placer.at(o, (cx, cy, 0.0), yaw)
-            o.next_to = [s.id]
-            if placer.fits(o, all_objects):
-                return True
-        o.next_to = []
-        return False
-    if kind == "beside":
-        beds = [s for s in room_objs if s.category in cat.supports]
-        if not beds:
-            return False
-        b = beds[0]
-        side = {0: 0, 90: 1, 180: 2, 270: 3}[b.yaw]
-        bb = b.bbox
-        for _ in range(tries):
-            placer.against_wall(o, side, 0.0)
-            left = int(rng.integers(2))
-            gap = 0.05
-            px, py, pz = o.pos
-            if side in (0, 2):
-                hw = (o.hi[0] - o.lo[0]) / 2
-                px = bb[0, 0] - hw - gap if left else bb[1, 0] + hw + gap
-            else:
-                hw = (o.hi[0] - o.lo[0]) / 2
-                py = bb[0, 1] - hw - gap if left else bb[1, 1] + hw + gap
-            placer.at(o, (px, py, pz), o.yaw)
-            if placer.fits(o, all_objects):
-                o.next_to = [b.id]
-                return True
-        return False
-    if kind == "wall_hung":
-        sinks = [s for s in room_objs if s.category == "bathroom_sink"]
-        for k in range(tries):
-            if sinks and k < 3:
-                s = sinks[0]
-                side = {0: 0, 90: 1, 180: 2, 270: 3}[s.yaw]
-                placer.against_wall(o, side, 0.5, lift=1.2)
-                px, py, _ = o.pos
-                if side in (0, 2):
-                    px = s.pos[0]
-                else:
-                    py = s.pos[1]
-                placer.at(o, (px, py, 1.2), o.yaw)
-            else:
-                placer.against_wall(o, int(rng.integers(4)), float(rng.random()), lift=1.15)
-            o.on = "wall"
-            if not placer._hits_zone(o.bbox) and placer.fits(o, all_objects, floor=False):
-                return True
-        return False
-    if kind == "on":
-        sups = [s for s in room_objs if s.category in cat.supports]
-        for _ in range(tries):
-            if not sups:
-                return False
-            s = sups[int(rng.integers(len(sups)))]
-            scat = get(s.category)
-            box = s.bbox
-            inset = scat.top[1]
-            ztop = s.pos[2] + s.size[2] * scat.top[0]
-            yaw = s.yaw
-            if o.category not in ("television", "microwave", "laptop"):
-                yaw = s.yaw + 90 * int(rng.integers(4))
-            placer.at(o, (0, 0, ztop), yaw)
-            ob = o.bbox
-            w, d = ob[1, 0] - ob[0, 0], ob[1, 1] - ob[0, 1]
-            ax0, ax1 = box[0, 0] + inset + w / 2, box[1, 0] - inset - w / 2
-            ay0, ay1 = box[0, 1] + inset + d / 2, box[1, 1] - inset - d / 2
-            if ax1 < ax0 or ay1 < ay0:
-                continue
-            if o.category == "television":
-                cx, cy = (ax0 + ax1) / 2, (ay0 + ay1) / 2
-            else:
-                cx, cy = float(rng.uniform(ax0, ax1)), float(rng.uniform(ay0, ay1))
-            # the local origin is not the bbox centre: shift by the centre offset
-            off = (ob[0] + ob[1]) / 2
-            placer.at(o, (cx - off[0], cy - off[1], ztop), yaw)
-            o.on = s.id
-            if placer.fits(o, all_objects, floor=False):
+            yaw = r.yaw + 90 * int(placer.rng.integers(2)) * 2
+            cx = (box[0, 0] + box[1, 0]) / 2 + float(placer.rng.uniform(-0.2, 0.2))
+            cy = (box[0, 1] + box[1, 1]) / 2 + float(placer.rng.uniform(-0.2, 0.2))
+            placer.at(o, (cx, cy, box[1, 2]), yaw)
+            if _within(o.bbox, box) and placer.fits(o, all_objects):
                 return True
         o.on = "floor"
+    return _center(placer, o, all_objects, tries)
+
+
+def _at_wall(placer, o, all_objects, tries) -> bool:
+    """Back to a random wall ("wall": anywhere along it; "corner": at one of its ends)."""
+    corner = get(o.category).placement == "corner"
+    for _ in range(tries):
+        side = int(placer.rng.integers(4))
+        t = float(placer.rng.integers(2)) if corner else float(placer.rng.random())
+        placer.against_wall(o, side, t)
+        if placer.fits(o, all_objects):
+            return True
+    return False
+
+
+def _center(placer, o, all_objects, tries) -> bool:
+    """Near the room centre, long side along the room's long side."""
+    x0, y0, x1, y1 = placer.inner
+    long_x = (x1 - x0) >= (y1 - y0)
+    for _ in range(tries):
+        yaw = (0 if long_x else 90) + 180 * int(placer.rng.integers(2))
+        if o.hi[0] - o.lo[0] < o.hi[1] - o.lo[1]:
+            yaw += 90
+        cx = (x0 + x1) / 2 + float(placer.rng.uniform(-0.5, 0.5))
+        cy = (y0 + y1) / 2 + float(placer.rng.uniform(-0.5, 0.5))
+        placer.at(o, (cx, cy, 0.0), yaw)
+        if placer.fits(o, all_objects):
+            return True
+    return False
+
+
+def _free(placer, o, all_objects, tries) -> bool:
+    """Anywhere at least 0.5 m inside the walls, front toward the room centre."""
+    x0, y0, x1, y1 = placer.inner
+    for _ in range(tries):
+        cx = float(placer.rng.uniform(x0 + 0.5, x1 - 0.5))
+        cy = float(placer.rng.uniform(y0 + 0.5, y1 - 0.5))
+        ang = np.degrees(np.arctan2((y0 + y1) / 2 - cy, (x0 + x1) / 2 - cx))
+        yaw = int(round((ang - 90) / 90.0)) * 90  # front (+y local) toward the room centre
+        placer.at(o, (cx, cy, 0.0), yaw)
+        if placer.fits(o, all_objects):
+            return True
+    return False
+
+
+def _around(placer, o, all_objects, tries) -> bool:
+    """Facing a support from one of its sides (chairs at tables; only the front of a desk)."""
+    sups = _supports(placer, o)
+    if not sups:
         return False
-    raise ValueError(f"unknown placement kind {kind!r}")
+    for _ in range(tries):
+        s = _pick(placer.rng, sups)
+        box = s.bbox
+        if s.category == "desk":
+            sides = [(s.yaw // 90 + 2) % 4]  # the desk's front
+        else:
+            sides = [0, 1, 2, 3]
+        side = sides[int(placer.rng.integers(len(sides)))]
+        # side k of the support: the chair stands beyond that side, facing the support
+        front = o.hi[1]
+        t = float(placer.rng.uniform(0.15, 0.85))
+        if side in (0, 2):  # south / north of the support
+            cx = box[0, 0] + t * (box[1, 0] - box[0, 0])
+            cy = box[0, 1] - front - 0.04 if side == 0 else box[1, 1] + front + 0.04
+        else:
+            cy = box[0, 1] + t * (box[1, 1] - box[0, 1])
+            cx = box[1, 0] + front + 0.04 if side == 1 else box[0, 0] - front - 0.04
+        placer.at(o, (cx, cy, 0.0), 90 * side)
+        o.next_to = [s.id]
+        if placer.fits(o, all_objects):
+            return True
+    o.next_to = []
+    return False
+
+
+def _beside(placer, o, all_objects, tries) -> bool:
+    """Against the same wall as the room's first support (the bed), left or right of it."""
+    sups = _supports(placer, o)
+    if not sups:
+        return False
+    b = sups[0]
+    side = b.yaw // 90
+    bb = b.bbox
+    hw = (o.hi[0] - o.lo[0]) / 2
+    gap = 0.05
+    for _ in range(tries):
+        placer.against_wall(o, side, 0.0)
+        left = int(placer.rng.integers(2))
+        px, py, pz = o.pos
+        if side in (0, 2):
+            px = bb[0, 0] - hw - gap if left else bb[1, 0] + hw + gap
+        else:
+            py = bb[0, 1] - hw - gap if left else bb[1, 1] + hw + gap
+        placer.at(o, (px, py, pz), o.yaw)
+        if placer.fits(o, all_objects):
+            o.next_to = [b.id]
+            return True
+    return False
+
+
+def _wall_hung(placer, o, all_objects, tries) -> bool:
+    """On a wall, clear of doors: first tries above the bathroom sink, then anywhere."""
+    sinks = [s for s in placer.objects if s.category == "bathroom_sink"]
+    o.on = "wall"
+    for k in range(tries):
+        if sinks and k < 3:
+            s = sinks[0]
+            side = s.yaw // 90
+            placer.against_wall(o, side, 0.5, lift=1.2)
+            px, py, _ = o.pos
+            if side in (0, 2):
+                px = s.pos[0]
+            else:
+                py = s.pos[1]
+            placer.at(o, (px, py, 1.2), o.yaw)
+        else:
+            placer.against_wall(o, int(placer.rng.integers(4)), float(placer.rng.random()), lift=1.15)
+        if not placer._hits_zone(o.bbox) and placer.fits(o, all_objects, floor=False):
+            return True
+    return False
+
+
+def _on_support(placer, o, all_objects, tries) -> bool:
+    """On the top surface of a support, inset from its edges (televisions centred)."""
+    sups = _supports(placer, o)
+    if not sups:
+        return False
+    for _ in range(tries):
+        s = _pick(placer.rng, sups)
+        scat = get(s.category)
+        box = s.bbox
+        inset = scat.top[1]
+        ztop = s.pos[2] + s.size[2] * scat.top[0]
+        yaw = s.yaw
+        if o.category not in ("television", "microwave", "laptop"):
+            yaw = s.yaw + 90 * int(placer.rng.integers(4))
+        placer.at(o, (0, 0, ztop), yaw)
+        ob = o.bbox
+        w, d = ob[1, 0] - ob[0, 0], ob[1, 1] - ob[0, 1]
+        ax0, ax1 = box[0, 0] + inset + w / 2, box[1, 0] - inset - w / 2
+        ay0, ay1 = box[0, 1] + inset + d / 2, box[1, 1] - inset - d / 2
+        if ax1 < ax0 or ay1 < ay0:
+            continue
+        if o.category == "television":
+            cx, cy = (ax0 + ax1) / 2, (ay0 + ay1) / 2
+        else:
+            cx, cy = float(placer.rng.uniform(ax0, ax1)), float(placer.rng.uniform(ay0, ay1))
+        # the local origin is not the bbox centre: shift by the centre offset
+        off = (ob[0] + ob[1]) / 2
+        placer.at(o, (cx - off[0], cy - off[1], ztop), yaw)
+        o.on = s.id
+        if placer.fits(o, all_objects, floor=False):
+            return True
+    o.on = "floor"
+    return False
+
+
+def _supports(placer, o) -> list:
+    """Objects already in the room that ``o``'s category may stand on / beside / around."""
+    return [s for s in placer.objects if s.category in get(o.category).supports]
+
+
+def _pick(rng, items):
+    return items[int(rng.integers(len(items)))]
+
+
+_PLACE = {"rug": _on_rug, "wall": _at_wall, "corner": _at_wall, "center": _center, "free": _free,
+          "around": _around, "beside": _beside, "wall_hung": _wall_hung, "on": _on_support}
 
 
 def _within(inner: np.ndarray, outer: np.ndarray) -> bool:
