@@ -12,8 +12,21 @@ Train seeds are 0..9999, evaluation seeds 10000 and up (see mjembodied.houses).
 
 from __future__ import annotations
 
+import argparse
 import time
 from pathlib import Path
+
+BUILD_DESCRIPTION = """Generate the house for --seed and write the folder --out DIR:
+  house.xml   MJCF that loads with plain mujoco.MjModel.from_xml_path
+  house.json  semantics: rooms (id, type, polygon, doors) and objects (id, category,
+              colour, room, pos, bbox, geoms, textures, on, next_to)
+  meshes/     one OBJ with UVs per object part; textures/ one PNG per object part
+  build.json  the JSON result: counts only (no timings), so equal seed and options give a
+              byte-identical folder
+Visual defaults suit CPU rendering (no shadow map, no MSAA); the options below change them."""
+SHOW_DESCRIPTION = """Draw a house at a glance: a top-down map (rooms with their names, doors,
+object boxes in their colours, camera arrows) beside egocentric views from each room's
+camera (1 m high, fovy 60). Writes FILE.png and the summary FILE.json."""
 
 NAME = "house"
 HELP = "build a procedural house (build) or draw an overview of one (show)"
@@ -21,21 +34,42 @@ HELP = "build a procedural house (build) or draw an overview of one (show)"
 
 def add_arguments(parser) -> None:
     sub = parser.add_subparsers(dest="action", required=True)
-    b = sub.add_parser("build", help="generate the house for a seed and save its folder")
-    b.add_argument("--seed", type=int, required=True, help="house seed (train 0..9999, eval >= 10000)")
-    b.add_argument("--out", required=True, help="house folder to write (replaced if it is a house folder)")
-    b.add_argument("--n-rooms", type=int, default=None, help="rooms, 3..8 (default: drawn from the seed)")
-    b.add_argument("--ceiling-height", type=float, default=None, help="m (default 2.6)")
-    b.add_argument("--object-texture-size", type=int, default=None, help="px per object texture (default 64)")
-    b.add_argument("--room-texture-size", type=int, default=None, help="px per floor/wall texture (default 128)")
-    b.add_argument("--shadowsize", type=int, default=None, help="shadow map size (default 0: off)")
-    b.add_argument("--offsamples", type=int, default=None, help="offscreen MSAA samples (default 0: off)")
-    b.add_argument("--max-lights", type=int, default=None, help="rooms with a spot light, 0..7 (default 6)")
-    b.add_argument("--cast-shadows", action="store_true", help="ceiling lights cast shadows")
-    b.add_argument("--no-ceiling", action="store_true", help="leave the ceilings out")
-    s = sub.add_parser("show", help="write an overview PNG of a house folder")
-    s.add_argument("house", help="house folder, shipped house name, or seed")
-    s.add_argument("--out", required=True, help="PNG file to write (a JSON summary goes beside it)")
+    raw = argparse.RawDescriptionHelpFormatter
+    b = sub.add_parser("build", help="generate the house for a seed and save its folder",
+                       formatter_class=raw, description=BUILD_DESCRIPTION)
+    b.add_argument("--seed", type=int, required=True,
+                   help="house seed, an int >= 0 (train on 0..9999, evaluate on 10000 and up)")
+    b.add_argument("--out", required=True, metavar="DIR",
+                   help="house folder to write; an existing house folder is replaced, any other "
+                        "non-empty folder is refused")
+    b.add_argument("--n-rooms", type=int, default=None, metavar="N",
+                   help="number of rooms, 3..8 (default: drawn from the seed)")
+    b.add_argument("--ceiling-height", type=float, default=None, metavar="M",
+                   help="floor-to-ceiling height in metres, 2.2..4.0 (default 2.6)")
+    b.add_argument("--object-texture-size", type=int, default=None, metavar="PX",
+                   help="side of each object texture, a power of two 8..1024 (default 64)")
+    b.add_argument("--room-texture-size", type=int, default=None, metavar="PX",
+                   help="side of each floor / wall / ceiling texture, a power of two 8..1024 "
+                        "(default 128)")
+    b.add_argument("--shadowsize", type=int, default=None, metavar="PX",
+                   help="shadow map size, e.g. 1024 with --cast-shadows (default 0: no shadow "
+                        "map; shadows cost ~3x per frame on CPU)")
+    b.add_argument("--offsamples", type=int, default=None, metavar="N",
+                   help="offscreen MSAA samples, e.g. 4 (default 0: off, fastest on CPU)")
+    b.add_argument("--max-lights", type=int, default=None, metavar="N",
+                   help="at most N rooms (the largest) get a ceiling spot light, 0..7 (default 6: "
+                        "OpenGL draws 8 lights, the headlight included)")
+    b.add_argument("--cast-shadows", action="store_true",
+                   help="ceiling lights cast shadows (needs --shadowsize > 0)")
+    b.add_argument("--no-ceiling", action="store_true",
+                   help="leave the ceilings (and lamp boxes) out, e.g. for views from above")
+    s = sub.add_parser("show", help="write an overview PNG of a house folder",
+                       formatter_class=raw, description=SHOW_DESCRIPTION)
+    s.add_argument("house", help="a house folder, a shipped house name (e.g. eval_10002), or a "
+                                 "seed (generated and cached on first use)")
+    s.add_argument("--out", required=True, metavar="FILE.png",
+                   help="PNG file to write; a JSON summary (rooms; objects with colour, room and "
+                        "support) goes beside it as FILE.json")
 
 
 def _options(args) -> dict:

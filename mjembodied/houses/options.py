@@ -64,6 +64,8 @@ class HouseOptions:
                              f"the headlight), got {self.max_lights!r}")
         if self.shadowsize < 0 or self.offsamples < 0:
             raise ValueError("shadowsize and offsamples must be >= 0")
+        if self.cast_shadows and self.shadowsize == 0:
+            raise ValueError("cast_shadows=True needs a shadow map: also set shadowsize (e.g. 1024)")
 
     @classmethod
     def make(cls, **kw) -> "HouseOptions":

@@ -161,6 +161,8 @@ def test_missing_files_and_bad_names(tmp_path):
         houses.generate(1, options=houses.HouseOptions(), n_rooms=3)
     with pytest.raises(ValueError, match="max_lights"):
         houses.HouseOptions(max_lights=8)
+    with pytest.raises(ValueError, match="cast_shadows=True needs a shadow map"):
+        houses.generate(1, cast_shadows=True)
 
 
 def test_shipped_houses_validate_and_fit_budget():
@@ -194,6 +196,23 @@ def test_cache_generates_once(tmp_path, monkeypatch):
     assert p2 == p1 and (p1 / "house.json").stat().st_mtime_ns == stamp
     assert houses.path(11, n_rooms=4) != p1
     assert not [p for p in p1.parent.iterdir() if p.name.startswith(".")]
+
+
+@pytest.mark.parametrize("action, words", [
+    ("build", ["--seed", "--out", "--n-rooms", "--ceiling-height", "--object-texture-size",
+               "--room-texture-size", "--shadowsize", "--offsamples", "--max-lights",
+               "--cast-shadows", "--no-ceiling", "house.json", "build.json", "byte-identical",
+               "10000"]),
+    ("show", ["--out", "top-down map", "egocentric", "shipped house name", "FILE.json"]),
+])
+def test_cli_help_explains_options(action, words, capsys):
+    from mjembodied.cli import main
+    with pytest.raises(SystemExit) as e:
+        main(["house", action, "--help"])
+    assert e.value.code == 0
+    text = " ".join(capsys.readouterr().out.split())
+    missing = [w for w in words if w not in text]
+    assert not missing, f"house {action} --help does not mention {missing}"
 
 
 def test_cli_build_and_show(tmp_path):
