@@ -14,6 +14,8 @@ from mjembodied.houses.palette import hue_matches
 from mjembodied.render import Renderer
 
 CONTRACT_OBJECT_KEYS = {"id", "category", "color", "room", "pos", "bbox", "geoms", "textures", "on", "next_to"}
+CONTRACT_ROOM_KEYS = {"id", "type", "polygon", "doors"}
+CONTRACT_DOOR_KEYS = {"id", "to", "center", "width", "axis"}
 
 
 def names(model, obj) -> list[str]:
@@ -28,10 +30,11 @@ def check_structure(b) -> None:
     assert {r["type"] for r in meta["rooms"]} <= set(ROOM_TYPES)
     assert model.njnt == 0, f"{b}: the house must be a static world (found {model.njnt} joints)"
     for r in meta["rooms"]:
-        assert set(r) >= {"id", "type", "polygon", "doors"} and len(r["polygon"]) == 4
+        assert set(r) == CONTRACT_ROOM_KEYS and len(r["polygon"]) == 4, (b, sorted(r))
         assert r["doors"], f"{b}: room {r['id']} has no door"
+        assert all(set(d) == CONTRACT_DOOR_KEYS for d in r["doors"]), (b, r["id"])
     for o in meta["objects"]:
-        assert CONTRACT_OBJECT_KEYS <= set(o), (b, o["id"])
+        assert set(o) == CONTRACT_OBJECT_KEYS, (b, o["id"], sorted(o))
         assert o["category"] in CATEGORIES and o["color"] in PALETTE
     geoms = names(model, "geom")
     floor = geoms.index("floor")
@@ -144,9 +147,13 @@ def check_support_and_rules(b) -> None:
             (sx0, sy0, _), (sx1, sy1, sz1) = s["bbox"]
             assert sx0 - 1e-3 <= x0 and x1 <= sx1 + 1e-3 and sy0 - 1e-3 <= y0 and y1 <= sy1 + 1e-3, \
                 f"{b}: {o['id']} overhangs its support {s['id']}"
-            assert z0 >= s["pos"][2] + 0.005 and z0 <= sz1 + 1e-3, (b, o["id"], z0, s["id"])
+            assert abs(z0 - sz1) <= 2e-3, f"{b}: {o['id']} does not rest on top of {s['id']} ({z0} vs {sz1})"
         for n in o["next_to"]:
             assert n in objs and objs[n]["room"] == o["room"], (b, o["id"], n)
+            assert n != o["on"] and objs[n]["on"] != o["id"], f"{b}: {o['id']} / {n}: 'on' pair in next_to"
+            ob, nb = np.array(o["bbox"]), np.array(objs[n]["bbox"])
+            gap = np.linalg.norm(np.maximum(0.0, np.maximum(ob[0] - nb[1], nb[0] - ob[1])))
+            assert gap <= 0.3 + 1e-3, f"{b}: {o['id']} is {gap:.2f} m from its neighbour {n}"
 
 
 def check_sizes(b) -> None:
@@ -215,10 +222,11 @@ def check_room_views(b) -> None:
             assert frac >= 0.6, f"{b}: room {rid} shows only {sorted(seen & set(big))} of {big}"
 
 
-def check_colors(b, size=128) -> tuple[int, int]:
+def check_colors(b, size=128) -> tuple[int, int, list]:
     """The palette colour of each clearly visible object is the colour seen in the render.
 
-    Returns (matching, judged) counts; judged objects have >= 150 pixels of their main part.
+    Returns (matching, judged, mismatches) where judged counts (object, room camera) pairs
+    with >= 150 pixels of the object's main part and mismatches lists (id, colour, mean rgb).
     """
     model, data = b.model, b.data
     main = {}
