@@ -191,14 +191,9 @@ def generate(seed: int, **options) -> House:
     rooms = floorplan.layout(rng, types)
     doors = floorplan.add_doors(rng, rooms)
     objects, counters = [], {}
-    color_rng = rng
-
-    def pick(colors):
-        return colors[int(color_rng.integers(len(colors)))]
-
     placers = []
     for room in rooms:
-        p = placement.RoomPlacer(room, opt.wall_thickness / 2, rng, counters, pick)
+        p = placement.RoomPlacer(room, opt.wall_thickness / 2, rng, counters)
         placement.place_room(p, objects)
         placers.append(p)
     placement.relate(objects)

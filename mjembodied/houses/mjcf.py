@@ -66,6 +66,10 @@ def room_camera(placer):
     clear = ndimage.distance_transform_edt(np.pad(~occ, 1, constant_values=False))[1:-1, 1:-1] * CELL
     boxes = [o.bbox for o in placer.objects]
     tan_half = np.tan(np.deg2rad(CAMERA_FOVY / 2))
+    if boxes:
+        c = np.mean([(b[0, :2] + b[1, :2]) / 2 for b in boxes], axis=0)
+    else:
+        c = np.array([(x0 + x1) / 2, (y0 + y1) / 2])
     best, best_key = None, None
     step = max(1, int(0.2 / CELL))
     for min_clear in (0.45, ROBOT_RADIUS + 0.1):
@@ -74,10 +78,6 @@ def room_camera(placer):
                 if clear[i, j] < min_clear:
                     continue
                 p = np.array([x0 + (i + 0.5) * CELL, y0 + (j + 0.5) * CELL])
-                if boxes:
-                    c = np.mean([(b[0, :2] + b[1, :2]) / 2 for b in boxes], axis=0)
-                else:
-                    c = np.array([(x0 + x1) / 2, (y0 + y1) / 2])
                 v = c - p
                 yaw = float(np.degrees(np.arctan2(v[1], v[0]))) if np.hypot(*v) > 1e-6 else 0.0
                 seen = 0

@@ -64,9 +64,8 @@ def boxes_overlap(a: np.ndarray, b: np.ndarray, tol: float = 1e-4) -> bool:
 class RoomPlacer:
     """Places the objects of one room. ``wall_half`` is half the wall thickness."""
 
-    def __init__(self, room: Room, wall_half: float, rng: np.random.Generator,
-                 counters: dict, palette_pick):
-        self.room, self.rng, self.counters, self.pick = room, rng, counters, palette_pick
+    def __init__(self, room: Room, wall_half: float, rng: np.random.Generator, counters: dict):
+        self.room, self.rng, self.counters = room, rng, counters
         x0, y0, x1, y1 = room.rect
         self.inner = (x0 + wall_half, y0 + wall_half, x1 - wall_half, y1 - wall_half)
         self.objects: list[Placed] = []
@@ -167,7 +166,7 @@ class RoomPlacer:
         parts = BUILDERS[category](*size)
         bounds = np.array([p.bounds for p in parts["main"] + parts["accent"]])
         lo, hi = bounds[:, 0].min(0), bounds[:, 1].max(0)
-        color = self.pick(cat.colors)
+        color = _pick(self.rng, cat.colors)
         return Placed("", category, color, self.room.id, (0.0, 0.0, 0.0), 0, size, parts,
                       np.round(lo, 6), np.round(hi, 6), **kw)
 
@@ -175,12 +174,6 @@ class RoomPlacer:
         o.pos = tuple(round(float(v), 4) for v in pos)
         o.yaw = int(yaw) % 360
         return o
-
-    def footprint(self, o: Placed, yaw):
-        lo, hi = o.lo, o.hi
-        if yaw % 180 == 0:
-            return hi[0] - lo[0], hi[1] - lo[1]
-        return hi[1] - lo[1], hi[0] - lo[0]
 
     def against_wall(self, o: Placed, side: int, t: float, lift: float = 0.0):
         """Place with the back (local -y) against wall ``side`` (0=S,1=E,2=N,3=W) at fraction t."""
