@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from mjembodied import houses
+from mjembodied.houses.house import GENERATOR_VERSION
 
 
 def _tree(folder: Path) -> dict:
@@ -178,13 +179,18 @@ def test_shipped_houses_validate_and_fit_budget():
     assert total <= 10e6, f"shipped houses take {total / 1e6:.1f} MB"
 
 
-def test_shipped_house_matches_generator():
-    info = houses.load(houses.shipped()[0])
-    meta = info.meta
-    opts = {k: v for k, v in meta["options"].items()}
-    files = houses.generate(meta["seed"], **opts).files()
-    assert files["house.json"] == (info.dir / "house.json").read_bytes()
-    assert files["house.xml"] == (info.dir / "house.xml").read_bytes()
+@pytest.mark.parametrize("name", sorted(houses.SHIPPED))
+def test_shipped_house_matches_generator(name):
+    """The generator (GENERATOR_VERSION) still builds every shipped house byte for byte."""
+    info = houses.load(name)
+    seed, opts = houses.SHIPPED[name]
+    assert info.meta["seed"] == seed and info.meta["generator_version"] == GENERATOR_VERSION
+    files = houses.generate(seed, **opts).files()
+    disk = _tree(info.dir)
+    assert sorted(files) == sorted(disk), f"{name}: file lists differ"
+    differ = [k for k in files if files[k] != disk[k]]
+    assert not differ, (f"{name}: {len(differ)} files differ from the generator, e.g. {differ[:3]}; "
+                        "a generator change must bump GENERATOR_VERSION")
 
 
 def test_cache_generates_once(tmp_path, monkeypatch):
