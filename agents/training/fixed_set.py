@@ -2,7 +2,7 @@
 
 ``make_fixed_set(path)`` runs the closed-loop oracle on two shipped evaluation houses
 (``eval_10000``, ``eval_10001``: seeds never used in training), keeps the last 5 frames of
-each EQA / EVR episode and every frame of a few EQA episodes, and stores with them the
+each EQA / EVR episode and every frame of two EQA episodes (at half resolution, 112²), and stores with them the
 outputs of the shipped models (logits and accuracies). ``check_fixed_set(path)`` recomputes
 them from the shipped checkpoints and returns the largest deviation per model.
 
@@ -69,13 +69,21 @@ def outputs(models: dict, data: dict) -> dict:
     return out
 
 
-def make_fixed_set(path, per_house: int = 4) -> Path:
+def _half(frames: np.ndarray) -> np.ndarray:
+    """2×2-average uint8 frames (…, H, W, 3) to half size (keeps the fixture small; the
+    models resize every input to 224² themselves)."""
+    f = frames.astype(np.float32)
+    f = (f[..., 0::2, 0::2, :] + f[..., 1::2, 0::2, :] + f[..., 0::2, 1::2, :] + f[..., 1::2, 1::2, :]) / 4
+    return np.round(f).astype(np.uint8)
+
+
+def make_fixed_set(path, per_house: int = 3) -> Path:
     from .. import registry
     from ..navigators import START
 
     eqa, frames, last = _collect("eqa", per_house, 10, 0)
     evr, _, evr_last = _collect("evr", per_house, 6, 1)
-    nav_eps = eqa[:3]
+    nav_eps = eqa[:2]
     starts, pos = [], 0
     for e in nav_eps:
         starts.append(pos)
@@ -84,11 +92,11 @@ def make_fixed_set(path, per_house: int = 4) -> Path:
     prev = np.full((len(nav_eps), L), START, np.int64)
     for i, e in enumerate(nav_eps):
         prev[i, 1:e["length"]] = e["actions"][:-1]
-    data = {"qa_frames": last, "qa_question": np.array([e["question"] for e in eqa]),
+    data = {"qa_frames": _half(last), "qa_question": np.array([e["question"] for e in eqa]),
             "qa_answer": np.array([e["answer"] for e in eqa]),
-            "evr_frames": evr_last, "evr_question": np.array([""] * len(evr)),
+            "evr_frames": _half(evr_last), "evr_question": np.array([""] * len(evr)),
             "evr_answer": np.array([e["category"] for e in evr]),
-            "nav_frames": np.concatenate([frames[e["start"]:e["start"] + e["length"]] for e in nav_eps]),
+            "nav_frames": _half(np.concatenate([frames[e["start"]:e["start"] + e["length"]] for e in nav_eps])),
             "nav_start": np.array(starts), "nav_len": np.array([e["length"] for e in nav_eps]),
             "nav_question": np.array([e["question"] for e in nav_eps]), "nav_prev": prev,
             "nav_labels": np.concatenate([e["labels"] for e in nav_eps])}
