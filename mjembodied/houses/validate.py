@@ -1,14 +1,18 @@
 """Load and check a house folder, reading nothing outside it.
 
 ``validate(folder)`` checks that ``house.xml`` and ``house.json`` exist, that every file the
-MJCF references resolves inside the folder and exists, that every ``house.json`` object has
-the contract keys, a known category and a palette colour, and that the geoms and textures it
-names exist in the MJCF (and vice versa: every ``<id>.`` geom/texture belongs to a recorded
-object). Problems raise ``ValueError`` naming the file or object and the fix.
+MJCF references (any ``file*`` attribute, through the ``<compiler>`` directories) resolves
+inside the folder and exists, with no nested MJCF (``<include>``, ``<model>``); that every
+room has the contract keys and a known type, every object the contract keys, a unique id, a
+known category, a palette colour, and ``on`` / ``next_to`` that name objects of the house;
+and that the geoms and textures an object names exist in the MJCF (and vice versa: every
+``<id>.`` geom/texture belongs to a recorded object or room). Problems raise ``ValueError``
+naming the file or object and the fix.
 """
 
 from __future__ import annotations
 
+import difflib
 import json
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
@@ -16,6 +20,7 @@ from pathlib import Path
 
 from ..render.scene_io import inside
 from .categories import get as get_category
+from .floorplan import ROOM_TYPES
 from .palette import rgb
 
 OBJECT_KEYS = ("id", "category", "color", "room", "pos", "bbox", "geoms", "textures", "on", "next_to")
@@ -48,7 +53,6 @@ class HouseInfo:
         for o in self.objects:
             if o["id"] == object_id:
                 return o
-        import difflib
         close = difflib.get_close_matches(object_id, [o["id"] for o in self.objects], n=3)
         raise ValueError(f"no object {object_id!r} in {self.dir.name}" + (f"; did you mean {close}?" if close else ""))
 
@@ -113,6 +117,11 @@ def validate(folder) -> HouseInfo:
         missing = [k for k in ROOM_KEYS if k not in r]
         if missing:
             raise ValueError(f"{json_path.name}: rooms[{i}] lacks keys {missing}")
+        if r["type"] not in ROOM_TYPES:
+            close = difflib.get_close_matches(str(r["type"]), ROOM_TYPES, n=2)
+            raise ValueError(f"{json_path.name}: room {r['id']!r} has unknown type {r['type']!r}"
+                             + (f"; did you mean {close}?" if close else "")
+                             + f" Room types: {list(ROOM_TYPES)}")
     room_ids = {r["id"] for r in meta["rooms"]}
     for i, o in enumerate(meta["objects"]):
         missing = [k for k in OBJECT_KEYS if k not in o]
@@ -134,7 +143,16 @@ def validate(folder) -> HouseInfo:
                 if not n.startswith(oid + "."):
                     raise ValueError(f"{json_path.name}: object {oid!r}: {kind} {n!r} must be "
                                      f"prefixed with {oid + '.'!r}")
+        if oid in ids:
+            raise ValueError(f"{json_path.name}: two objects have the id {oid!r}; ids must be unique")
         ids.add(oid)
+    for o in meta["objects"]:
+        for ref in ([o["on"]] if o["on"] not in ("floor", "wall") else []) + list(o["next_to"]):
+            if ref not in ids:
+                close = difflib.get_close_matches(str(ref), sorted(ids), n=2)
+                raise ValueError(f"{json_path.name}: object {o['id']!r} refers to unknown object "
+                                 f"{ref!r} in 'on'/'next_to'" + (f"; did you mean {close}?" if close else "")
+                                 + " ('on' is 'floor', 'wall' or an object id)")
     for kind in ("geom", "texture"):
         for n in names[kind]:
             prefix = n.split(".")[0]

@@ -79,6 +79,18 @@ def test_unknown_category_is_named_with_suggestion(house_dir):
         houses.validate(house_dir)
 
 
+@pytest.mark.parametrize("edit, message", [
+    (lambda m: m["rooms"][0].update(type="bedrooom"), r"unknown type 'bedrooom'; did you mean \['bedroom'"),
+    (lambda m: m["objects"][1].update(on="desk_9"), r"refers to unknown object 'desk_9'"),
+    (lambda m: m["objects"][0]["next_to"].append("ghost_0"), r"refers to unknown object 'ghost_0'"),
+    (lambda m: m["objects"].append(dict(m["objects"][0])), r"two objects have the id"),
+], ids=["room_type", "on", "next_to", "duplicate_id"])
+def test_bad_semantics_are_named(house_dir, edit, message):
+    _edit_json(house_dir, edit)
+    with pytest.raises(ValueError, match=message):
+        houses.validate(house_dir)
+
+
 def test_unknown_color(house_dir):
     _edit_json(house_dir, lambda m: m["objects"][0].update(color="bleu"))
     with pytest.raises(ValueError, match=r"unknown colour 'bleu'.*blue"):
@@ -114,7 +126,7 @@ def test_path_outside_folder_is_refused(house_dir, bad, tmp_path):
     '<texture name="sky" type="skybox" fileright="../outside.png" fileleft="textures/{t}" '
     'fileup="textures/{t}" filedown="textures/{t}" filefront="textures/{t}" fileback="textures/{t}"/>',
     '<texture name="far" type="2d" file="x.png"/></asset><compiler texturedir="/etc"/><asset>',
-])
+], ids=["cube_faces", "compiler_dir"])
 def test_other_file_attributes_outside_folder_are_refused(house_dir, element, tmp_path):
     """Cube-texture faces and compiler directories are checked like ``file``, before MuJoCo reads them."""
     tex = sorted((house_dir / "textures").glob("*.png"))[0].name
