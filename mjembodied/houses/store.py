@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numbers
 import os
 from pathlib import Path
 
@@ -65,8 +66,8 @@ def cached(seed: int, **options) -> Path:
 
 def path(house, **options) -> Path:
     """Folder of ``house``: a shipped name, a house folder path, or an int seed (cached)."""
-    if isinstance(house, int) and not isinstance(house, bool):
-        return cached(house, **options)
+    if isinstance(house, numbers.Integral) and not isinstance(house, bool):  # int or numpy int
+        return cached(int(house), **options)
     if options:
         raise ValueError("options apply only when `house` is a seed")
     s = str(house)

@@ -213,6 +213,7 @@ def test_cache_generates_once(tmp_path, monkeypatch):
     p2 = houses.path(11, n_rooms=3)
     assert p2 == p1 and (p1 / "house.json").stat().st_mtime_ns == stamp
     assert houses.path(11, n_rooms=4) != p1
+    assert houses.path(np.int64(11), n_rooms=3) == p1
     assert not [p for p in p1.parent.iterdir() if p.name.startswith(".")]
 
 
