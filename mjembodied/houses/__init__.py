@@ -52,7 +52,10 @@ Stable facts for code built on the houses (robot tasks, navigation, proxy render
   rectangle, CCW), doors [{id, to, center, width, axis}]}]; ``objects`` [{id, category,
   color (palette name), room, pos (world position of the body: the base centre), bbox
   ([[xmin, ymin, zmin], [xmax, ymax, zmax]] world AABB), geoms, textures, on ("floor",
-  "wall" or the supporting object's id), next_to (ids of same-room objects within 0.3 m)}];
+  "wall" or the supporting object's id), next_to (ids of the <= 4 nearest same-room
+  objects within 0.3 m box to box, nearest first; never rugs, never an "on" pair; chairs,
+  office chairs and nightstands always list the table / desk / bed they were placed at, so
+  the relation is not always symmetric)}];
   plus ``doors`` (with both room ids and the opening height), ``bounds``, ``floor_z``,
   ``ceiling_height``, ``wall_thickness``, ``cameras``, ``palette``, ``seed``, ``options``.
 """

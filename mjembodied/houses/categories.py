@@ -526,7 +526,10 @@ def get(name: str) -> Category:
 
 
 # What each room type contains: (category, min count, max count). Order matters: big, wall
-# items first; "on" items after their supports.
+# items first; "on" items after their supports. The count is drawn in [min, max]; an object
+# that finds no free pose in 60 tries is left out, so a minimum is a target, not a promise
+# (seeds 0..119: no bed in 7 of 136 bedrooms, no wardrobe in 52, fewer than 4 dining chairs
+# in 20 of 57 dining rooms).
 ROOM_CONTENTS = {
     "living_room": [("sofa", 1, 1), ("tv_stand", 1, 1), ("television", 1, 1), ("rug", 1, 1),
                     ("coffee_table", 1, 1), ("armchair", 0, 2), ("bookshelf", 0, 1),
