@@ -52,6 +52,20 @@ def measure(seed: int, frames: int, size: int, options: dict) -> dict:
             "ms_per_frame": 1000 * (t5 - t4) / (frames * model.ncam)}
 
 
+# (row key, header, width, format, scale) of the printed table
+COLUMNS = [("seed", "seed", 6, "d", 1), ("rooms", "rooms", 5, "d", 1), ("objects", "objs", 5, "d", 1),
+           ("triangles", "tris", 6, "d", 1), ("geoms", "geoms", 5, "d", 1), ("textures", "tex", 4, "d", 1),
+           ("bytes", "MB", 5, ".2f", 1e-6), ("generate_s", "gen s", 6, ".2f", 1),
+           ("serialise_s", "ser s", 6, ".2f", 1), ("compile_s", "comp s", 6, ".2f", 1),
+           ("ms_per_frame", "ms/frame", 8, ".2f", 1)]
+
+
+def _summary_fmt(key: str, fmt: str) -> str:
+    if fmt != "d":
+        return fmt
+    return ".1f" if key in ("rooms", "objects") else ".0f"
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seeds", type=int, default=20, help="number of seeds (default 20)")
@@ -64,24 +78,15 @@ def main(argv=None) -> int:
     opts = {"shadowsize": args.shadowsize, "cast_shadows": args.shadowsize > 0}
     rows = [measure(s, args.frames, args.size, opts)
             for s in tqdm(range(args.first_seed, args.first_seed + args.seeds), desc="houses")]
-    cols = ["seed", "rooms", "objects", "triangles", "geoms", "textures", "bytes",
-            "generate_s", "serialise_s", "compile_s", "ms_per_frame"]
-    print(f"{'seed':>6} {'rooms':>5} {'objs':>5} {'tris':>6} {'geoms':>5} {'tex':>4} {'MB':>5} "
-          f"{'gen s':>6} {'ser s':>6} {'comp s':>6} {'ms/frame':>8}")
+    summary = {key: {stat: float(getattr(np, stat)([r[key] for r in rows])) for stat in ("mean", "min", "max")}
+               for key, *_ in COLUMNS[1:]}
+    print(" ".join(f"{head:>{w}}" for _, head, w, _, _ in COLUMNS))
     for r in rows:
-        print(f"{r['seed']:>6} {r['rooms']:>5} {r['objects']:>5} {r['triangles']:>6} {r['geoms']:>5} "
-              f"{r['textures']:>4} {r['bytes'] / 1e6:>5.2f} {r['generate_s']:>6.2f} {r['serialise_s']:>6.2f} "
-              f"{r['compile_s']:>6.2f} {r['ms_per_frame']:>8.2f}")
-    summary = {}
-    for c in cols[1:]:
-        v = np.array([r[c] for r in rows], float)
-        summary[c] = {"mean": float(v.mean()), "min": float(v.min()), "max": float(v.max())}
+        print(" ".join(f"{r[key] * scale:>{w}{fmt}}" for key, _, w, fmt, scale in COLUMNS))
     print("-" * 84)
-    for name in ("mean", "min", "max"):
-        s = {c: summary[c][name] for c in cols[1:]}
-        print(f"{name:>6} {s['rooms']:>5.1f} {s['objects']:>5.1f} {s['triangles']:>6.0f} {s['geoms']:>5.0f} "
-              f"{s['textures']:>4.0f} {s['bytes'] / 1e6:>5.2f} {s['generate_s']:>6.2f} {s['serialise_s']:>6.2f} "
-              f"{s['compile_s']:>6.2f} {s['ms_per_frame']:>8.2f}")
+    for stat in ("mean", "min", "max"):
+        print(f"{stat:>6} " + " ".join(f"{summary[key][stat] * scale:>{w}{_summary_fmt(key, fmt)}}"
+                                       for key, _, w, fmt, scale in COLUMNS[1:]))
     gen_compile = np.array([r["generate_s"] + r["serialise_s"] + r["compile_s"] for r in rows])
     print(f"generate + serialise + compile: {gen_compile.mean():.2f} s mean ({gen_compile.max():.2f} max); "
           f"egocentric {args.size}x{args.size} RGB: {summary['ms_per_frame']['mean']:.2f} ms/frame mean "
