@@ -101,8 +101,9 @@ def _bilinear_taps(pyr: MipPyramid, level: torch.Tensor, uv: torch.Tensor):
 
 def trilinear_taps(pyr: MipPyramid, uv: torch.Tensor, lam: torch.Tensor):
     """The 8 texel indices (P, 8) into ``pyr.texels`` and weights (P, 8) of trilinear
-    sampling at ``uv`` (P, 2) with LOD ``lam`` (P,); λ <= 0 magnifies (level 0 only)."""
-    uv = uv.detach().float()
+    sampling at ``uv`` (P, 2) with LOD ``lam`` (P,); λ <= 0 magnifies (level 0 only),
+    λ is clamped to the last level. The weights are differentiable w.r.t. ``uv``."""
+    uv = uv.float()
     top = pyr.levels - 1
     lam = lam.detach().clamp(0.0, float(top))
     l0 = torch.floor(lam).long()
@@ -205,15 +206,5 @@ def sample(pyr: MipPyramid, uv: torch.Tensor, lam: torch.Tensor) -> torch.Tensor
     λ <= 0 magnifies (bilinear on level 0); otherwise levels ⌊λ⌋ and ⌊λ⌋+1 are blended,
     clamped to the last level. Differentiable w.r.t. ``pyr.texels`` (and ``uv``).
     """
-    uv = uv.float()
-    top = pyr.levels - 1
-    lam = lam.detach().clamp(0.0, float(top))
-    l0 = torch.floor(lam).long()
-    l1 = torch.clamp(l0 + 1, max=top)
-    frac = (lam - l0.float())
-    idx0, w0 = _bilinear_taps(pyr, l0, uv)
-    idx1, w1 = _bilinear_taps(pyr, l1, uv)
-    idx = torch.cat([idx0, idx1], 1)
-    wts = torch.cat([w0 * (1 - frac)[:, None], w1 * frac[:, None]], 1)
-    taps = pyr.texels[idx]                                   # (P, 8, C)
-    return (taps * wts[..., None]).sum(1)
+    idx, wts = trilinear_taps(pyr, uv, lam)
+    return (pyr.texels[idx] * wts[..., None]).sum(1)
