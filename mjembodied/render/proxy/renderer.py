@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import difflib
 
 import mujoco
 import numpy as np
@@ -121,8 +122,8 @@ class ProxyRenderer:
             cam = pose_camera(m, camera, w, h)
         else:
             cam = gl_camera(self._scene, w, h)
-        geo = self._reader.geometry(self._scene, cam.pos,
-                                    self.settings.raster.cull_backfaces, mesh_vertices)
+        geo = self._reader.geometry(self._scene, cam.pos, self.settings.raster.cull_backfaces,
+                                    self._check_mesh_vertices(mesh_vertices))
         lights = self._reader.lights(self._scene)
         if isinstance(camera, CameraPose):
             lights = self._pose_headlight(lights, cam)
@@ -206,21 +207,42 @@ class ProxyRenderer:
                              f"{value.dtype}")
         return value
 
+    def _check_mesh_vertices(self, mesh_vertices: dict | None) -> dict | None:
+        m = self.model
+        for name, verts in (mesh_vertices or {}).items():
+            mid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_MESH, name) \
+                if isinstance(name, str) else -1
+            if mid < 0:
+                names = [m.mesh(i).name for i in range(m.nmesh)]
+                close = difflib.get_close_matches(str(name), names, n=3, cutoff=0.5)
+                hint = f"; did you mean {', '.join(map(repr, close))}?" if close else \
+                    f"; the model has meshes {names}"
+                raise ValueError(f"unknown mesh {name!r} in mesh_vertices{hint}")
+            shape = (int(m.mesh_vertnum[mid]), 3)
+            if not torch.is_tensor(verts) or tuple(verts.shape) != shape or \
+                    not verts.is_floating_point():
+                got = tuple(verts.shape) if hasattr(verts, "shape") else type(verts).__name__
+                raise ValueError(f"mesh_vertices[{name!r}] must be a float tensor of shape "
+                                 f"{shape} (the mesh's model.mesh_vert rows); got {got}")
+        return mesh_vertices
+
     def _is_srgb(self, tid: int) -> bool:
         return int(self.model.tex_colorspace[tid]) == int(mujoco.mjtColorSpace.mjCOLORSPACE_SRGB)
 
     def _pyramid(self, tid: int) -> _tex.MipPyramid:
-        """Mip pyramid of model texture ``tid``, rebuilt when ``model.tex_data`` changed."""
+        """Mip pyramid of model texture ``tid``, rebuilt when its ``model.tex_data`` or
+        colour space changed."""
         m = self.model
         h, w, c = int(m.tex_height[tid]), int(m.tex_width[tid]), int(m.tex_nchannel[tid])
         adr = int(m.tex_adr[tid])
         raw = m.tex_data[adr:adr + h * w * c]
+        srgb = self._is_srgb(tid)
         hit = self._pyramids.get(tid)
-        if hit is not None and np.array_equal(hit[0], raw):
-            return hit[1]
+        if hit is not None and hit[1] == srgb and np.array_equal(hit[0], raw):
+            return hit[2]
         arr = raw.reshape(h, w, c).astype(np.float32) / 255.0
-        pyr = _tex.build_pyramid(torch.from_numpy(arr), self._is_srgb(tid))
-        self._pyramids[tid] = (raw.copy(), pyr)
+        pyr = _tex.build_pyramid(torch.from_numpy(arr), srgb)
+        self._pyramids[tid] = (raw.copy(), srgb, pyr)
         return pyr
 
     def invalidate_textures(self) -> None:
@@ -258,7 +280,7 @@ class ProxyRenderer:
                 continue
             idx = torch.nonzero(tex_id == tid).squeeze(1)
             pyr = self._pyramid(tid)
-            taps, wts = _tex.trilinear_taps(pyr, uv[idx], lam[idx])
+            taps, wts = _tex.trilinear_taps(pyr, uv[idx].detach(), lam[idx])
             plan = _tex.SamplingPlan(idx, taps, wts, pyr.texels.shape[0], tex_id.shape[0])
             plans[tid] = plan
             if uv.requires_grad:
@@ -286,6 +308,13 @@ class ProxyRenderer:
             self._reader.warn_once("skin", "skins are not rendered")
         if m.nflex:
             self._reader.warn_once("flex", "flexes are not rendered")
+        if m.vis.quality.shadowsize > 0 and np.any(m.light_castshadow):
+            self._reader.warn_once("shadow", "shadows are not rendered; MuJoCo draws them "
+                                   "for castshadow lights unless vis.quality.shadowsize = 0 "
+                                   "or the mjRND_SHADOW scene flag is off")
+        if m.vis.quality.offsamples > 0:
+            self._reader.warn_once("msaa", "multi-sample anti-aliasing is not reproduced; "
+                                   "set vis.quality.offsamples = 0 for matching edges")
 
     def close(self) -> None:
         """Nothing to release (no GL context); present for symmetry with Renderer."""

@@ -184,7 +184,8 @@ class SceneReader:
         if t == _G.mjGEOM_MESH:
             key = ("mesh", int(g.dataid))
         elif t == _G.mjGEOM_PLANE:
-            key = ("plane", int(g.objid), tuple(m.geom_size[g.objid]), int(g.matid))
+            key = ("plane", tuple(m.geom_size[g.objid]),
+                   tuple(m.mat_texrepeat[g.matid]) if g.matid >= 0 else None)
         else:
             key = (t, tuple(np.round(size, 9)))
         hit = self._cache.get(key)
