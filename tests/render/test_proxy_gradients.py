@@ -3,12 +3,16 @@
 import mjembodied  # noqa: F401
 import mujoco
 import numpy as np
+import pytest
 import torch
 
 from mjembodied.render import get_texture
 from mjembodied.render.proxy import ProxyRenderer
 
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
+
 XML = """<mujoco>
+  <visual><quality shadowsize="0" offsamples="0"/></visual>
   <asset>
     <texture name="lin" type="2d" builtin="checker" width="4" height="4" rgb1=".8 .3 .2"
              rgb2=".1 .6 .9" colorspace="linear"/>
@@ -108,3 +112,11 @@ def test_vertex_gradient_reaches_positions_through_barycentrics():
     f(clip)
     assert torch.autograd.gradcheck(f, (clip.clone().requires_grad_(True),), eps=1e-6,
                                     atol=1e-6)
+
+
+def test_bad_mesh_vertices_raise_helpful_errors():
+    model, data, proxy = setup()
+    with pytest.raises(ValueError, match="unknown mesh 'trj'.*did you mean 'tri'"):
+        proxy.render(data, "c", mesh_vertices={"trj": torch.zeros(4, 3)})
+    with pytest.raises(ValueError, match=r"shape \(4, 3\)"):
+        proxy.render(data, "c", mesh_vertices={"tri": torch.zeros(3, 3)})

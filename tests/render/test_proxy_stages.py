@@ -11,6 +11,8 @@ from mjembodied.render import get_texture
 from mjembodied.render.proxy import (GBuffer, ProxyRenderer, build_pyramid, rasterize, sample,
                                      srgb_to_linear)
 
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
+
 
 def brute_force(clip, faces, h, w, near, far):
     """Nearest covering triangle per pixel centre, by direct float64 ray tests."""
@@ -85,7 +87,7 @@ def test_srgb_decode():
     assert torch.allclose(srgb_to_linear(x), ref)
 
 
-XML = """<mujoco><asset>
+XML = """<mujoco><visual><quality shadowsize="0" offsamples="0"/></visual><asset>
   <texture name="wood" type="2d" builtin="checker" width="16" height="16" rgb1=".7 .5 .3"
            rgb2=".3 .2 .1"/>
   <material name="wood" texture="wood"/></asset>
