@@ -16,6 +16,7 @@ import json
 import os
 import pathlib
 import sys
+import warnings
 
 import mjembodied  # noqa: F401  (selects the headless GL backend before mujoco loads)
 import mujoco
@@ -79,7 +80,9 @@ def evaluate(xml: pathlib.Path, views, size: int, effects: bool):
         model.vis.quality.offsamples = 0
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
-    proxy = ProxyRenderer(model, size, size)
+    with warnings.catch_warnings():  # the effects setting is knowingly beyond the proxy
+        warnings.filterwarnings("ignore", "ProxyRenderer: (shadows|multi-sample)")
+        proxy = ProxyRenderer(model, size, size)
     rows = []
     with Renderer(model, size, size) as ref:
         ref.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = int(effects)
@@ -92,6 +95,16 @@ def evaluate(xml: pathlib.Path, views, size: int, effects: bool):
             a = agreement(out.rgb[0], rgb, out.segmentation[0], seg)
             rows.append((a.psnr, a.within, a.segmentation))
     return np.asarray(rows)
+
+
+def summary(label: str, rows: np.ndarray) -> dict:
+    """Print one table line for ``rows`` (N, 3: PSNR, within, segmentation) and return it."""
+    out = {"views": len(rows), "psnr_mean": float(rows[:, 0].mean()),
+           "psnr_min": float(rows[:, 0].min()), "within8": float(rows[:, 1].mean()),
+           "segmentation": float(rows[:, 2].mean())}
+    print(f"{label:<16}{out['views']:>6}{out['psnr_mean']:>9.2f}{out['psnr_min']:>10.2f}"
+          f"{100 * out['within8']:>10.3f}{100 * out['segmentation']:>8.3f}")
+    return out
 
 
 def house_dirs(names):
@@ -131,18 +144,8 @@ def main(argv=None) -> int:
             views = random_views(house, per, np.random.default_rng(rng.integers(2**31)))
             rows = evaluate(d / "house.xml", views, args.size, effects)
             allrows.append(rows)
-            result["houses"].setdefault(d.name, {})[name] = {
-                "views": len(rows), "psnr_mean": float(rows[:, 0].mean()),
-                "psnr_min": float(rows[:, 0].min()), "within8": float(rows[:, 1].mean()),
-                "segmentation": float(rows[:, 2].mean())}
-            print(f"{d.name:<16}{len(rows):>6}{rows[:, 0].mean():>9.2f}{rows[:, 0].min():>10.2f}"
-                  f"{100 * rows[:, 1].mean():>10.3f}{100 * rows[:, 2].mean():>8.3f}")
-        rows = np.concatenate(allrows)
-        result[name] = {"views": len(rows), "psnr_mean": float(rows[:, 0].mean()),
-                        "psnr_min": float(rows[:, 0].min()), "within8": float(rows[:, 1].mean()),
-                        "segmentation": float(rows[:, 2].mean())}
-        print(f"{'all':<16}{len(rows):>6}{rows[:, 0].mean():>9.2f}{rows[:, 0].min():>10.2f}"
-              f"{100 * rows[:, 1].mean():>10.3f}{100 * rows[:, 2].mean():>8.3f}")
+            result["houses"].setdefault(d.name, {})[name] = summary(d.name, rows)
+        result[name] = summary("all", np.concatenate(allrows))
     if args.out:
         from mjembodied.commands._util import write_json
         os.makedirs(args.out, exist_ok=True)
