@@ -18,24 +18,21 @@ from .navigators import STOP
 
 def run_episode(env, navigator=None, answerer=None, spawn_steps: int | None = None,
                 max_steps: int = 100) -> dict:
-    """One episode of ``env`` (a ``mjembodied.load`` environment). ``navigator=None`` follows
-    the task's oracle actions (oracle navigation)."""
-    from mjembodied.env.controller import ACTIONS
-
+    """One episode of ``env`` (a ``mjembodied.load`` environment). ``navigator=None``: oracle
+    navigation (the shortest plan, re-computed from the actual pose every step)."""
     task = env.task
     if spawn_steps is not None:
         task.spawn_steps = int(spawn_steps)
     ts = env.reset()
     ep = task.episode
     question = ep.question or ""
-    oracle = [ACTIONS.index(a) for a in ep.oracle_actions] if navigator is None else None
     state = navigator.initial_state(question) if navigator is not None else None
     pose0 = ts.observation["pose"]
     dists, frames, steps = [task.distance(pose0)], [], 0
     while True:
         frames = (frames + [ts.observation["rgb"]])[-NUM_FRAMES:]
-        if navigator is None:
-            action = oracle[steps] if steps < len(oracle) else STOP
+        if navigator is None:  # closed loop: re-plan from the actual pose (controller drift)
+            action = int(task.nav.plan(tuple(ts.observation["pose"]), ep.targets).actions[0])
         else:
             action, state = navigator.act(ts.observation["rgb"], state)
         steps += 1

@@ -35,6 +35,10 @@ from mjembodied.agents.training.stats import mean_ci, wilson
 SPAWNS = (10, 30, 50)
 
 
+from mjembodied.nav.planner import PlanningError  # noqa: E402
+from mjembodied.nav.world import SpawnError  # noqa: E402
+
+SKIPPED: dict = {}  # episodes whose reset found no usable target / plan, per task
 PRIOR = None  # the EQA answer prior the QA model was trained under (entropy balancing)
 
 
@@ -56,9 +60,8 @@ def _episodes(task, folder, seed, per_house, spawns, navigator=None, answerers=(
             spawn = spawns[k % len(spawns)]
             try:
                 rec = run_episode(env, navigator, _Multi(answerers), spawn_steps=spawn)
-            except Exception as exc:  # no target at this distance in this house
-                if "spawn" not in str(exc).lower():
-                    raise
+            except (SpawnError, PlanningError):  # no usable target at this distance here
+                SKIPPED[task] = SKIPPED.get(task, 0) + 1
                 continue
             out.append(rec)
     finally:
@@ -99,7 +102,11 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--out", help="folder for agents_benchmark.json / .md")
+    ap.add_argument("--merge", nargs="+", metavar="JSON",
+                    help="only combine the tables of earlier runs (agents_benchmark.json files)")
     args = ap.parse_args(argv)
+    if args.merge:
+        return _merge(args.merge, args.out)
     torch.set_num_threads(args.threads)
     t0 = time.time()
     folders = [houses.path(s) for s in simdata.split_seeds(args.split, args.houses)]
@@ -121,9 +128,8 @@ def main(argv=None) -> int:
             for k in range(args.per_house):
                 try:
                     r = run_episode(env, None, m, spawn_steps=SPAWNS[k % 3])
-                except Exception as exc:
-                    if "spawn" not in str(exc).lower():
-                        raise
+                except (SpawnError, PlanningError):
+                    SKIPPED["eqa"] = SKIPPED.get("eqa", 0) + 1
                     continue
                 r["blind"] = m.last["blind"]
                 r["prior"] = _prior_answer(prior, r["question"], r["question_type"])
@@ -149,6 +155,7 @@ def main(argv=None) -> int:
         recs_e += _episodes("evr", f, s, args.evr_per_house, (6,), None, [("evr", evr)])
     results["rows"]["evr"] = _acc([r["correct"] for r in recs_e])
     results["seconds"] = time.time() - t0
+    results["skipped_resets"] = dict(SKIPPED)
     table = _markdown(results)
     print(table)
     if args.out:
@@ -156,6 +163,25 @@ def main(argv=None) -> int:
         out.mkdir(parents=True, exist_ok=True)
         (out / "agents_benchmark.json").write_text(json.dumps(results, indent=1) + "\n")
         (out / "agents_benchmark.md").write_text(table + "\n")
+    return 0
+
+
+def _merge(paths, out) -> int:
+    runs = [json.loads(Path(p).read_text()) for p in paths]
+    res = {"houses": runs[0]["houses"], "rows": {}, "qa_by_type": {}, "seconds": 0.0,
+           "settings": [r["settings"] for r in runs]}
+    for r in runs:
+        if r["houses"] != res["houses"]:
+            raise SystemExit(f"cannot merge runs over different houses: {r['houses'][:3]}.. vs {res['houses'][:3]}..")
+        res["rows"].update({k: v for k, v in r["rows"].items() if not (isinstance(v, dict) and v.get("n") == 0)})
+        res["qa_by_type"].update(r.get("qa_by_type") or {})
+        res["seconds"] += r["seconds"]
+    table = _markdown(res)
+    print(table)
+    if out:
+        Path(out).mkdir(parents=True, exist_ok=True)
+        (Path(out) / "agents_benchmark.json").write_text(json.dumps(res, indent=1) + "\n")
+        (Path(out) / "agents_benchmark.md").write_text(table + "\n")
     return 0
 
 
