@@ -50,8 +50,7 @@ class GBuffer:
         plans = {}
         for tid in sorted({t for b in buffers for t in b.plans}):
             have = [(b.plans[tid], o) for b, o in zip(buffers, offsets) if tid in b.plans]
-            plans[tid] = SamplingPlan.concat([p for p, _ in have], [o for _, o in have],
-                                             rows_total=n)
+            plans[tid] = SamplingPlan.concat([p for p, _ in have], [o for _, o in have])
 
         def cat(field):
             return torch.cat([getattr(b, field) for b in buffers])

@@ -167,29 +167,22 @@ class ProxyRenderer:
         Only pixels of the substituted ``textures`` are re-sampled; the rest reuse the
         G-buffer's model-texture samples.
         """
-        keep = None
-        sampled = []
+        tex = gbuffer.base
         for name, value in (textures or {}).items():
             tid = _textures.texture_id(self.model, name)
             value = self._check_texture(name, tid, value)
             plan = gbuffer.plans.get(tid)
             if plan is None:  # not in view: zero gradient, graph still connected
-                sampled.append(0.0 * value.sum())
+                tex = tex + 0.0 * value.sum()
                 continue
             pyr = _tex.build_pyramid(value, self._is_srgb(tid))
             if gbuffer.uv.requires_grad:  # shape gradients: sample differentiably in uv
                 rows = plan.rows
                 vals = _tex.sample(pyr, gbuffer.uv[rows], gbuffer.lod[rows])[:, :3]
-                sampled.append(torch.zeros(gbuffer.base.shape[0], 3, dtype=vals.dtype)
-                               .index_copy(0, rows, vals))
             else:
-                sampled.append(plan.apply(pyr.texels[:, :3].contiguous()))
-            if keep is None:
-                keep = torch.ones(gbuffer.base.shape[0], 1)
-            keep[plan.rows] = 0.0
-        tex = gbuffer.base if keep is None else gbuffer.base * keep
-        for part in sampled:
-            tex = tex + part
+                vals = plan.apply(pyr.texels[:, :3].contiguous())
+            dtype = torch.promote_types(tex.dtype, vals.dtype)   # float64 for gradcheck
+            tex = tex.to(dtype).index_copy(0, plan.rows, vals.to(dtype))
         colour = modulate(gbuffer.lit, tex)
         return colour.view(gbuffer.batch, gbuffer.height, gbuffer.width, 3)
 
@@ -281,12 +274,12 @@ class ProxyRenderer:
             idx = torch.nonzero(tex_id == tid).squeeze(1)
             pyr = self._pyramid(tid)
             taps, wts = _tex.trilinear_taps(pyr, uv[idx].detach(), lam[idx])
-            plan = _tex.SamplingPlan(idx, taps, wts, pyr.texels.shape[0], tex_id.shape[0])
+            plan = _tex.SamplingPlan(idx, taps, wts, pyr.texels.shape[0])
             plans[tid] = plan
             if uv.requires_grad:
                 base = base.index_copy(0, idx, _tex.sample(pyr, uv[idx], lam[idx])[:, :3])
             else:
-                base[idx] = (plan.matrix @ pyr.texels[:, :3].contiguous())[idx]
+                base[idx] = plan.matrix @ pyr.texels[:, :3].contiguous()
         return base, plans
 
     def _pose_headlight(self, lights, cam):

@@ -116,65 +116,63 @@ def trilinear_taps(pyr: MipPyramid, uv: torch.Tensor, lam: torch.Tensor):
 
 
 class SamplingPlan:
-    """Trilinear sampling of one texture at fixed pixels, as a sparse (R, N) matrix.
+    """Trilinear sampling of one texture at P fixed pixels, as a sparse (P, N) matrix.
 
     For a fixed view the taps and weights do not depend on the texels, so sampling is a
     sparse matrix product whose transpose is the backward pass: this is what makes cached
-    re-shading fast. ``rows`` (P,) int64, ascending, are the output rows (flat pixel
-    indices in [0, R)) the P samples land in, each with its non-zero trilinear taps.
+    re-shading fast. ``rows`` (P,) int64, ascending, are the flat pixel indices the P
+    samples belong to, each with its non-zero trilinear taps.
     """
 
     def __init__(self, rows: torch.Tensor, taps: torch.Tensor, weights: torch.Tensor,
-                 ntexels: int, rows_total: int):
+                 ntexels: int):
         nonzero = weights != 0          # magnified / integer-LOD pixels use only 4 taps
-        self._build(rows, nonzero.sum(1), taps[nonzero], weights[nonzero], ntexels, rows_total)
+        self._build(rows, nonzero.sum(1), taps[nonzero], weights[nonzero], ntexels)
 
-    def _build(self, rows, count, cols, vals, ntexels, rows_total) -> None:
-        if rows_total * 8 >= 2**31 or ntexels >= 2**31:
+    def _build(self, rows, count, cols, vals, ntexels) -> None:
+        if cols.numel() >= 2**31 or ntexels >= 2**31:
             raise ValueError("sampling plan too large for int32 indices; shade fewer views "
                              "per batch")
-        self.rows, self.ntexels, self.rows_total = rows, ntexels, rows_total
+        self.rows, self.ntexels = rows, ntexels
         self._count = count
         self._cols = cols.to(torch.int32)                # int32 CSR: smaller and faster
         self._vals = vals.float()
-        per_row = torch.zeros(rows_total, dtype=torch.int32)
-        per_row[rows] = count.to(torch.int32)
         crow = torch.cat([torch.zeros(1, dtype=torch.int32),
-                          torch.cumsum(per_row, 0, dtype=torch.int32)])
+                          torch.cumsum(count, 0, dtype=torch.int32)])
         with warnings.catch_warnings():  # CSR support is "beta" in torch; we rely on matmul
             warnings.simplefilter("ignore", UserWarning)
             self.matrix = torch.sparse_csr_tensor(crow, self._cols, self._vals,
-                                                  (rows_total, ntexels), check_invariants=False)
+                                                  (len(rows), ntexels), check_invariants=False)
         self._matrix_t = None
 
     @property
     def matrix_t(self) -> torch.Tensor:
-        """The (N, R) transpose as CSR, built on first use (the backward pass)."""
+        """The (N, P) transpose as CSR, built on first use (the backward pass)."""
         if self._matrix_t is None:
             order = torch.argsort(self._cols)
-            rows = self.rows.to(torch.int32).repeat_interleave(self._count)[order]
+            nrow = len(self.rows)
+            rows = torch.arange(nrow, dtype=torch.int32).repeat_interleave(self._count)[order]
             counts = torch.bincount(self._cols, minlength=self.ntexels)
             crow = torch.cat([torch.zeros(1, dtype=torch.int32),
                               torch.cumsum(counts, 0, dtype=torch.int32)])
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", UserWarning)
                 self._matrix_t = torch.sparse_csr_tensor(
-                    crow, rows, self._vals[order], (self.ntexels, self.rows_total),
+                    crow, rows, self._vals[order], (self.ntexels, nrow),
                     check_invariants=False)
         return self._matrix_t
 
     @staticmethod
-    def concat(plans: list["SamplingPlan"], row_offsets: list[int],
-               rows_total: int) -> "SamplingPlan":
-        """One plan for several views' plans of the same texture (rows shifted)."""
+    def concat(plans: list["SamplingPlan"], row_offsets: list[int]) -> "SamplingPlan":
+        """One plan for several views' plans of the same texture (pixel rows shifted)."""
         plan = SamplingPlan.__new__(SamplingPlan)
         plan._build(torch.cat([p.rows + o for p, o in zip(plans, row_offsets)]),
                     torch.cat([p._count for p in plans]), torch.cat([p._cols for p in plans]),
-                    torch.cat([p._vals for p in plans]), plans[0].ntexels, rows_total)
+                    torch.cat([p._vals for p in plans]), plans[0].ntexels)
         return plan
 
     def apply(self, texels: torch.Tensor) -> torch.Tensor:
-        """(R, C) colours, zero outside ``rows``, from pyramid texels (N, C);
+        """(P, C) colours of the ``rows`` pixels from pyramid texels (N, C);
         differentiable w.r.t. texels."""
         return _PlanSample.apply(texels, self)
 
