@@ -45,6 +45,8 @@ def test_close_and_errors(scene):
     r = Renderer(model, 16, 16)
     with pytest.raises(ValueError, match="unknown camera 'nope'.*'cam'"):
         r.render(data, "nope")
+    with pytest.raises(ValueError, match="did you mean 'cam'"):
+        r.render(data, "camm")
     with pytest.raises(ValueError, match="unknown mode"):
         r.render(data, "cam", "normals")
     r.close()
