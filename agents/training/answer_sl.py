@@ -7,7 +7,7 @@ import torch
 import torch.nn.functional as F
 
 from ..answerers import NUM_FRAMES
-from .loop import permutation, train_epochs
+from .loop import fingerprint, permutation, train_epochs
 
 
 def last_frames(ep: dict, n: int = NUM_FRAMES) -> list[int]:
@@ -74,4 +74,5 @@ def train_answerer(model, train, val=None, epochs: int = 40, batch: int = 64, lr
 
     return train_epochs(model, opt, epoch_fn, epochs, seed, resume_path, desc=f"train {model.config['name']}",
                         eval_fn=eval_fn if val is not None and len(val) else None, log=log,
-                        select="val_acc" if val is not None and len(val) else None)
+                        select="val_acc" if val is not None and len(val) else None,
+                        fingerprint=fingerprint(model, train))

@@ -21,23 +21,37 @@ def permutation(n: int, seed: int, epoch: int) -> torch.Tensor:
     return torch.randperm(n, generator=torch.Generator().manual_seed(seed * 1000 + epoch))
 
 
+def fingerprint(model, data) -> str:
+    """Short digest of a model's config and an EpisodeSet's episodes (for resume checks)."""
+    import hashlib
+    import json
+    blob = json.dumps([model.config, [(e["start"], e["length"], e.get("question"), e.get("answer"))
+                                      for e in data.episodes]], sort_keys=True, default=str)
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
 def train_epochs(model, optimizer, epoch_fn, epochs: int, seed: int, resume_path=None,
-                 desc: str = "train", eval_fn=None, log=print, select: str | None = None) -> list[dict]:
+                 desc: str = "train", eval_fn=None, log=print, select: str | None = None,
+                 fingerprint: str = "") -> list[dict]:
     """Run ``epoch_fn(epoch) -> dict`` (one pass, returns metrics such as the mean loss) for
     ``epochs`` epochs; ``eval_fn() -> dict`` after each. Returns the per-epoch history.
     Continues from ``resume_path`` when it holds an unfinished run of the same length.
     ``select``: a metric of ``eval_fn`` to maximise — the model ends with the weights of the
-    best epoch (model selection on validation houses); ties keep the earlier epoch."""
+    best epoch (model selection on validation houses); ties keep the earlier epoch.
+    ``fingerprint`` identifies the training data and model: a resume file written for other
+    data is ignored (never silently continued)."""
     history, start, best = [], 0, None
     resume_path = Path(resume_path) if resume_path else None
     if resume_path and resume_path.is_file():
         blob = torch.load(resume_path, map_location="cpu", weights_only=True)
-        if blob.get("epochs") == epochs and blob.get("seed") == seed:
+        if blob.get("epochs") == epochs and blob.get("seed") == seed and blob.get("fingerprint", "") == fingerprint:
             model.load_state_dict(blob["model"])
             optimizer.load_state_dict(blob["optimizer"])
             history, start = list(blob["history"]), int(blob["epoch"])
             best = blob.get("best")
             log(f"{desc}: resuming from {resume_path} after epoch {start}/{epochs}")
+        else:
+            log(f"{desc}: ignoring {resume_path} (written for another run)")
     bar = tqdm(range(start, epochs), desc=desc, unit="epoch", initial=start, total=epochs, leave=False)
     for epoch in bar:
         with torch.random.fork_rng():
@@ -56,7 +70,8 @@ def train_epochs(model, optimizer, epoch_fn, epochs: int, seed: int, resume_path
         bar.set_postfix({k: f"{v:.3f}" for k, v in stats.items() if k != "epoch"})
         if resume_path:
             blob = {"model": model.state_dict(), "optimizer": optimizer.state_dict(),
-                    "history": history, "epoch": epoch + 1, "epochs": epochs, "seed": seed}
+                    "history": history, "epoch": epoch + 1, "epochs": epochs, "seed": seed,
+                    "fingerprint": fingerprint}
             if best is not None:
                 blob["best"] = best
             write_atomic(resume_path, lambda tmp: torch.save(blob, tmp))

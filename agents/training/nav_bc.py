@@ -12,7 +12,7 @@ import torch
 import torch.nn.functional as F
 
 from ..navigators import FORWARD, MAX_FORWARD, START, STOP
-from .loop import permutation, train_epochs
+from .loop import fingerprint, permutation, train_epochs
 
 
 def planner_targets(actions: list[int], labels: list[int] | None = None):
@@ -132,7 +132,8 @@ def train_navigator(model, train, val=None, epochs: int = 30, batch: int = 16, l
 
     return train_epochs(model, opt, epoch_fn, epochs, seed, resume_path, desc=f"bc {model.config['name']}",
                         eval_fn=eval_fn if val is not None and len(val) else None, log=log,
-                        select="val_plan_acc" if val is not None and len(val) else None)
+                        select="val_plan_acc" if val is not None and len(val) else None,
+                        fingerprint=fingerprint(model, train))
 
 
 def _accuracies(agg, prefix):
