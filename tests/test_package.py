@@ -36,3 +36,21 @@ def test_every_command_has_help(tmp_path):
     for name in sub.choices:
         proc = _run([sys.executable, "-m", "mjembodied.cli", name, "--help"], tmp_path)
         assert proc.returncode == 0 and "usage: mjembodied" in proc.stdout, (name, proc.stderr)
+
+
+def test_pyproject_lists_every_package():
+    import tomllib
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    cfg = tomllib.loads((root / "pyproject.toml").read_text())["tool"]["setuptools"]
+    folders = {"mjembodied": "mjembodied", **cfg["package-dir"]}
+    found = set()
+    for pkg, folder in folders.items():
+        for init in (root / folder).rglob("__init__.py"):
+            rel = init.parent.relative_to(root / folder).parts
+            found.add(".".join((pkg, *rel)))
+    dirs_with_code = {p.parent for f in folders.values() for p in (root / f).rglob("*.py")}
+    assert all((d / "__init__.py").is_file() for d in dirs_with_code), \
+        "a folder with Python files lacks __init__.py: a wheel would leave it out"
+    assert found == set(cfg["packages"])
