@@ -24,8 +24,8 @@ def as_frames(frames, size: int = INPUT_SIZE) -> torch.Tensor:
     differentiate through it. Raises ``ValueError`` for wrong rank, channel count or values.
     """
     if isinstance(frames, np.ndarray):
-        arr = frames
-        frames = torch.from_numpy(np.ascontiguousarray(arr))
+        arr = np.ascontiguousarray(frames)
+        frames = torch.from_numpy(arr if arr.flags.writeable else arr.copy())
     if not isinstance(frames, torch.Tensor):
         raise ValueError(f"frames must be a torch tensor or numpy array, got {type(frames).__name__}")
     if frames.dtype == torch.uint8:
