@@ -13,12 +13,6 @@ def __getattr__(name):
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
-def _register_gym() -> None:
-    try:
-        from .env._gym_ids import register
-    except ImportError:  # gymnasium not installed: the dm_env API still works
-        return
-    register()
-
+from .env._gym_ids import register as _register_gym  # noqa: E402  (string entry points: cheap)
 
 _register_gym()
