@@ -148,7 +148,6 @@ def main(argv=None) -> int:
         result[name] = summary("all", np.concatenate(allrows))
     if args.out:
         from mjembodied.commands._util import write_json
-        os.makedirs(args.out, exist_ok=True)
         write_json(os.path.join(args.out, "fidelity.json"), result)
     return 0
 

@@ -151,7 +151,6 @@ def main(argv=None) -> int:
                    "views": len(r)})
     if args.out:
         from mjembodied.commands._util import write_json
-        os.makedirs(args.out, exist_ok=True)
         write_json(os.path.join(args.out, "speed.json"), result)
     return 0
 

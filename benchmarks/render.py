@@ -10,7 +10,6 @@ one 128² texture each) on a textured floor, one directional and one spot light.
 from __future__ import annotations
 
 import argparse
-import json
 import tempfile
 import time
 from pathlib import Path
@@ -21,7 +20,9 @@ import numpy as np
 import trimesh
 from PIL import Image
 
+from mjembodied.commands._util import write_json
 from mjembodied.render import Renderer, set_texture, texture_names
+from mjembodied.render.textures import texture_slice
 
 SIZES = (128, 224, 448)
 SETTINGS = {  # name: (shadowsize, offsamples)
@@ -80,7 +81,7 @@ def time_frames(model, data, camera, size: int, frames: int) -> float:
 def time_upload(model, data, camera, reps: int) -> dict:
     name = texture_names(model)[0]
     tid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_TEXTURE, name)
-    h, w, c = (int(model.tex_height[tid]), int(model.tex_width[tid]), int(model.tex_nchannel[tid]))
+    _, (h, w, c) = texture_slice(model, tid)
     arrays = np.random.default_rng(0).random((2, h, w, c))
     with Renderer(model, 224, 224) as r:
         r.render(data, camera)
@@ -134,7 +135,7 @@ def main() -> None:
           f"set_texture {up['set_texture_ms']:.3f} ms (validate + write + upload to 1 context), "
           f"mjr_uploadTexture alone {up['mjr_uploadTexture_ms']:.3f} ms")
     if args.out:
-        Path(args.out).write_text(json.dumps(results, indent=2) + "\n")
+        write_json(args.out, results)
 
 
 if __name__ == "__main__":

@@ -42,7 +42,8 @@ def texture_id(model: mujoco.MjModel, name: str) -> int:
     return tid
 
 
-def _slice(model: mujoco.MjModel, tid: int) -> tuple[slice, tuple[int, int, int]]:
+def texture_slice(model: mujoco.MjModel, tid: int) -> tuple[slice, tuple[int, int, int]]:
+    """Where texture ``tid`` lives in ``model.tex_data``, and its (H, W, C) shape."""
     h, w, c = int(model.tex_height[tid]), int(model.tex_width[tid]), int(model.tex_nchannel[tid])
     adr = int(model.tex_adr[tid])
     return slice(adr, adr + h * w * c), (h, w, c)
@@ -51,7 +52,7 @@ def _slice(model: mujoco.MjModel, tid: int) -> tuple[slice, tuple[int, int, int]
 def get_texture(model, name: str) -> np.ndarray:
     """The current texels of 2D texture ``name``: float32 (H, W, C) in [0, 1], row 0 = t 0."""
     model = _unwrap(model)
-    sl, shape = _slice(model, texture_id(model, name))
+    sl, shape = texture_slice(model, texture_id(model, name))
     return model.tex_data[sl].reshape(shape).astype(np.float32) / 255.0
 
 
@@ -65,7 +66,7 @@ def set_texture(model, name: str, array) -> None:
     """
     model = _unwrap(model)
     tid = texture_id(model, name)
-    sl, shape = _slice(model, tid)
+    sl, shape = texture_slice(model, tid)
     if hasattr(array, "detach"):  # torch tensor
         array = array.detach().cpu().numpy()
     arr = np.asarray(array, dtype=np.float64)

@@ -225,15 +225,13 @@ class ProxyRenderer:
     def _pyramid(self, tid: int) -> _tex.MipPyramid:
         """Mip pyramid of model texture ``tid``, rebuilt when its ``model.tex_data`` or
         colour space changed."""
-        m = self.model
-        h, w, c = int(m.tex_height[tid]), int(m.tex_width[tid]), int(m.tex_nchannel[tid])
-        adr = int(m.tex_adr[tid])
-        raw = m.tex_data[adr:adr + h * w * c]
+        sl, shape = _textures.texture_slice(self.model, tid)
+        raw = self.model.tex_data[sl]
         srgb = self._is_srgb(tid)
         hit = self._pyramids.get(tid)
         if hit is not None and hit[1] == srgb and np.array_equal(hit[0], raw):
             return hit[2]
-        arr = raw.reshape(h, w, c).astype(np.float32) / 255.0
+        arr = raw.reshape(shape).astype(np.float32) / 255.0
         pyr = _tex.build_pyramid(torch.from_numpy(arr), srgb)
         self._pyramids[tid] = (raw.copy(), srgb, pyr)
         return pyr
