@@ -1,11 +1,11 @@
 """Answering models over the last frames of an episode.
 
-* ``qa`` — :class:`QAModel`, after EQA's VqaLstmCnnAttentionModel: per-frame image
-  embeddings of the last 5 frames, softmax attention whose scores come from
-  (image ⊙ question), the attended image feature multiplied with the question encoding, an
-  MLP over the answer vocabulary.
-* ``evr`` — :class:`EVRModel`: the same attention pooling without a question, an MLP over the
-  object categories (names the category of the target the agent looks at).
+* ``qa`` — :class:`QAModel`, after EQA's VqaLstmCnnAttentionModel: softmax attention over the
+  last 5 frames' features, queried by the question, combined with the question encoding, an
+  MLP over the answer vocabulary. The attention runs over every cell of each frame's feature
+  map (spatio-temporal), not just over whole frames: a colour question must find one object.
+* ``evr`` — :class:`EVRModel`: the same attention pooling with a learned query instead of a
+  question, an MLP over the object categories (names the target the agent looks at).
 * ``qa-question-only`` — :class:`QuestionOnlyModel`: question LSTM → MLP, the blind baseline.
 
 ``logits(frames, question)`` takes the frames of ONE episode ``(T, 3, H, W)`` (or channel-last)
@@ -27,38 +27,63 @@ NUM_FRAMES = 5
 
 
 class _Pooled(EmbodiedModel):
-    """Attention pooling of per-frame embeddings; subclasses supply the query."""
+    """Softmax attention over every cell of the last frames' feature maps; subclasses supply
+    the query (the question, or a learned one for EVR).
+
+    Each of the ``T × h × w`` cells of the encoder's last map (``C`` channels) is embedded by
+    a per-cell MLP; keys add a learned position (cell) and time (frame) embedding. ``heads``
+    queries each attend over all ``T·h·w`` cells (so the model can look at *where* the
+    questioned object is, in *which* frame); the attended values, gated by the question,
+    and the question encoding go through an MLP over the answer vocabulary."""
 
     uses_question = True
 
     def __init__(self, config: dict):
         super().__init__(config)
         self.labels = Vocab(config["labels"])
-        dim = config.get("img_dim", 64)
-        self.img_fc = nn.Sequential(nn.Linear(self.feat_dim, dim), nn.ReLU(), nn.Dropout(config.get("dropout", 0.3)))
+        dim, heads = config.get("img_dim", 64), config.get("heads", 2)
+        self.dim, self.heads = dim, heads
+        channels, h, w = self.encoder.out_shape
+        self.cell_fc = nn.Sequential(nn.Linear(channels, dim), nn.ReLU(), nn.Linear(dim, dim))
+        self.pos = nn.Parameter(torch.zeros(h * w, dim))
+        self.time = nn.Parameter(torch.zeros(NUM_FRAMES, dim))
+        self.dropout = nn.Dropout(config.get("dropout", 0.3))
+        q_dim = 0
         if self.uses_question:
             self.question = QuestionEncoder(len(self.words))
-            self.ques_fc = nn.Sequential(nn.Linear(self.question.out_dim, dim), nn.ReLU())
-        self.att = nn.Linear(dim, 1)
-        self.head = nn.Sequential(nn.Linear(dim, dim), nn.ReLU(), nn.Dropout(config.get("dropout", 0.3)),
-                                  nn.Linear(dim, len(self.labels)))
+            q_dim = self.question.out_dim
+            self.query = nn.Linear(q_dim, heads * dim)
+            self.gate = nn.Linear(q_dim, heads * dim)
+        else:
+            self.query_param = nn.Parameter(torch.randn(heads, dim) * 0.1)
+        self.head = nn.Sequential(nn.Linear(heads * dim + q_dim, 128), nn.ReLU(), nn.Dropout(config.get("dropout", 0.3)),
+                                  nn.Linear(128, len(self.labels)))
 
     def forward_features(self, feats: torch.Tensor, tokens: torch.Tensor | None = None,
                          mask: torch.Tensor | None = None, return_attention: bool = False):
-        """``feats`` ``(B, T, D)`` flat encoder features, ``tokens`` ``(B, L)`` ids, ``mask``
-        ``(B, T)`` bool of valid frames → logits ``(B, A)`` (and attention ``(B, T)``)."""
-        img = self.img_fc(feats)
+        """``feats`` ``(B, T, D)`` flat encoder features (``T`` ≤ 5), ``tokens`` ``(B, L)``
+        ids, ``mask`` ``(B, T)`` bool of valid frames → logits ``(B, A)`` (and the attention
+        ``(B, heads, T, h·w)``)."""
+        B, T, _ = feats.shape
+        channels, h, w = self.encoder.out_shape
+        cells = feats.view(B, T, channels, h * w).transpose(2, 3)  # (B, T, N, C)
+        values = self.cell_fc(cells)
+        keys = (values + self.pos + self.time[-T:, None]).reshape(B, T * h * w, self.dim)
         if self.uses_question:
-            q = self.ques_fc(self.question(tokens))
-            scores = self.att(img * q[:, None]).squeeze(-1)
+            q = self.question(tokens)
+            query = self.query(q).view(B, self.heads, self.dim)
         else:
-            q, scores = None, self.att(img).squeeze(-1)
+            q, query = None, self.query_param.expand(B, -1, -1)
+        scores = torch.einsum("bnd,bhd->bhn", keys, query) / self.dim ** 0.5
         if mask is not None:
-            scores = scores.masked_fill(~mask, -1e9)
-        att = torch.softmax(scores, 1)
-        pooled = (att[..., None] * img).sum(1)
-        logits = self.head(pooled * q if q is not None else pooled)
-        return (logits, att) if return_attention else logits
+            scores = scores.masked_fill(~mask[:, None, :, None].expand(B, 1, T, h * w).reshape(B, 1, -1), -1e9)
+        att = torch.softmax(scores, -1)
+        pooled = torch.einsum("bhn,bnd->bhd", att, torch.relu(values).reshape(B, T * h * w, self.dim))
+        pooled = self.dropout(pooled.reshape(B, -1))
+        if q is not None:
+            pooled = torch.cat([pooled * torch.sigmoid(self.gate(q)), q], 1)
+        logits = self.head(pooled)
+        return (logits, att.view(B, self.heads, T, h * w)) if return_attention else logits
 
     def logits(self, frames, question=None, return_features: str | None = None):
         """Frames of one episode (its last ``T`` frames, normally 5) → ``(1, A)`` logits."""

@@ -37,6 +37,11 @@ def _digest(config_json: str, state_dict: dict) -> str:
     return h.hexdigest()
 
 
+def state_digest(model) -> str:
+    """sha256 hex over a model's config and weights (what a checkpoint's digest covers)."""
+    return _digest(json.dumps(model.config, sort_keys=True), model.state_dict())
+
+
 def model_classes() -> dict:
     from .answerers import EVRModel, QAModel, QuestionOnlyModel
     from .navigators import Navigator

@@ -30,6 +30,36 @@ START = 4  # previous-action token at the first planner step
 MAX_FORWARD = 5
 
 
+class TargetAttention(nn.Module):
+    """Where the questioned object is in one view: softmax attention of a question query over
+    the cells of the encoder's last map. Flat features ``(B, C·h·w)`` and question encodings
+    ``(B, Q)`` → ``(B, dim + 4)``: the attended cell embedding, the attention-weighted cell
+    position (x, y in [−1, 1]), the largest score and the log-sum-exp of the scores (how
+    strongly the object is in view)."""
+
+    def __init__(self, out_shape, q_dim: int, dim: int = 32):
+        super().__init__()
+        self.shape, self.dim = tuple(out_shape), dim
+        channels, h, w = self.shape
+        self.cell_fc = nn.Sequential(nn.Linear(channels, dim), nn.ReLU(), nn.Linear(dim, dim))
+        self.pos = nn.Parameter(torch.zeros(h * w, dim))
+        self.query = nn.Linear(q_dim, dim)
+        ys, xs = torch.meshgrid(torch.linspace(-1, 1, h), torch.linspace(-1, 1, w), indexing="ij")
+        self.register_buffer("grid", torch.stack([xs.reshape(-1), ys.reshape(-1)], 1), persistent=False)
+        self.out_dim = dim + 4
+
+    def forward(self, feats: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
+        channels, h, w = self.shape
+        cells = feats.reshape(-1, channels, h * w).transpose(1, 2)  # (B, N, C)
+        values = self.cell_fc(cells)
+        scores = torch.einsum("bnd,bd->bn", values + self.pos, self.query(q)) / self.dim ** 0.5
+        att = torch.softmax(scores, 1)
+        pooled = torch.einsum("bn,bnd->bd", att, torch.relu(values))
+        where = att @ self.grid
+        return torch.cat([pooled, where, scores.max(1, keepdim=True).values,
+                          torch.logsumexp(scores, 1, keepdim=True)], 1)
+
+
 class Navigator(EmbodiedModel):
     kind = "navigator"
 
@@ -42,6 +72,8 @@ class Navigator(EmbodiedModel):
         self.img_fc = nn.Sequential(nn.Linear(self.feat_dim, img), nn.ReLU(), nn.Dropout(config.get("dropout", 0.1)))
         self.question = QuestionEncoder(len(self.words))
         q = self.question.out_dim
+        self.look = TargetAttention(self.encoder.out_shape, q)
+        img += self.look.out_dim
         if self.memory == "none":
             self.react = nn.Sequential(nn.Linear(img + q, hid), nn.ReLU(), nn.Linear(hid, len(ACTIONS)))
             return
@@ -52,9 +84,11 @@ class Navigator(EmbodiedModel):
         self.controller = nn.Sequential(nn.Linear(img + 32 + hid, 64), nn.ReLU(), nn.Linear(64, 2))
 
     # ---- pieces over per-frame features (used by training on cached features) ----------
-    def image(self, feats: torch.Tensor) -> torch.Tensor:
-        """Flat encoder features ``(B, D)`` → image embedding ``(B, img_dim)``."""
-        return self.img_fc(feats)
+    def image(self, feats: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
+        """Flat encoder features ``(B, D)`` and question encodings ``(B, Q)`` → image
+        embedding ``(B, img_dim + look.out_dim)``: a global embedding and where in the view
+        the questioned object is (:class:`TargetAttention`)."""
+        return torch.cat([self.img_fc(feats), self.look(feats, q)], 1)
 
     def planner_step(self, img, q, prev_action, hidden):
         """One planner step for a batch: → (action logits ``(B, 4)``, new hidden).
@@ -86,8 +120,8 @@ class Navigator(EmbodiedModel):
             feats, maps = self.encode(frames, return_layer=return_features)
         else:
             feats, maps = self.encode(frames), None
-        img = self.image(feats)
         q = self.question(self.question_tokens(question))
+        img = self.image(feats, q.expand(feats.shape[0], -1))
         out, hidden, prev = [], None, torch.tensor([START])
         for t in range(img.shape[0]):
             if prev_actions is not None:
@@ -111,7 +145,7 @@ class Navigator(EmbodiedModel):
         if state is None or "q" not in state:
             raise ValueError("call initial_state(question) first and pass its state to act()")
         self.eval()
-        img = self.image(self.encode(frame_of(observation)))
+        img = self.image(self.encode(frame_of(observation)), state["q"])
         state = dict(state, steps=state["steps"] + 1)
         if self.memory != "none" and 0 < state["repeats"] < MAX_FORWARD:
             keep = self.controller_logits(img, torch.tensor([FORWARD]),

@@ -99,6 +99,9 @@ def main(argv=None) -> int:
     ap.add_argument("--split", default="test", choices=["test", "val"],
                     help="test = evaluation houses (the reported figures); val = validation houses (development)")
     ap.add_argument("--skip", default="", help="comma list of parts to skip: qa, nav, evr")
+    ap.add_argument("--checkpoints", metavar="DIR",
+                    help="load DIR/<model>.pt where it exists (e.g. the output of `mjembodied train`) "
+                         "instead of the shipped checkpoint")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--out", help="folder for agents_benchmark.json / .md")
@@ -111,7 +114,11 @@ def main(argv=None) -> int:
     t0 = time.time()
     folders = [houses.path(s) for s in simdata.split_seeds(args.split, args.houses)]
     skip = {p.strip() for p in args.skip.split(",") if p.strip()}
-    qa, blind, evr = agents.load("qa"), agents.load("qa-question-only"), agents.load("evr")
+    def load(name):
+        path = Path(args.checkpoints) / f"{name}.pt" if args.checkpoints else None
+        return agents.load(name, path=path if path is not None and path.is_file() else None)
+
+    qa, blind, evr = load("qa"), load("qa-question-only"), load("evr")
     prior = qa.metrics["answer_prior"]
     global PRIOR
     from mjembodied.env.questions import AnswerPrior
@@ -143,7 +150,7 @@ def main(argv=None) -> int:
                              for t in sorted({r["question_type"] for r in recs})}
     # --- navigators
     for name in [n.strip() for n in args.navigators.split(",") if n.strip() and "nav" not in skip]:
-        nav = agents.load(name)
+        nav = load(name)
         recs_n = []
         for f, s in tqdm(list(zip(folders, seeds)), desc=name, unit="house"):
             per = args.per_house if name == "pacman" or args.other_per_house is None else args.other_per_house

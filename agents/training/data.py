@@ -39,11 +39,7 @@ class EpisodeSet:
 
     def merged(self, other: "EpisodeSet") -> "EpisodeSet":
         """Both sets' episodes over concatenated features (kinds present in both)."""
-        kinds = [k for k in self.feats if k in other.feats]
-        offset = len(next(iter(self.feats.values()))) if self.feats else 0
-        feats = {k: torch.cat([self.feats[k], other.feats[k]]) for k in kinds}
-        moved = [dict(ep, start=ep["start"] + offset) for ep in other.episodes]
-        return EpisodeSet(feats, self.episodes + moved)
+        return concat([self, other])
 
     def save(self, path) -> Path:
         blob = {"feats": self.feats, "episodes": json.dumps(self.episodes)}
@@ -54,6 +50,20 @@ class EpisodeSet:
     def load(cls, path) -> "EpisodeSet":
         blob = torch.load(path, map_location="cpu", weights_only=True)
         return cls(dict(blob["feats"]), json.loads(blob["episodes"]))
+
+
+def concat(sets) -> EpisodeSet:
+    """One :class:`EpisodeSet` of ``sets``' episodes over their concatenated features (the
+    kinds every non-empty set has); sets without episodes are dropped."""
+    sets = [s for s in sets if len(s)]
+    if not sets:
+        return EpisodeSet()
+    kinds = [k for k in sets[0].feats if all(k in s.feats for s in sets)]
+    episodes, offset = [], 0
+    for s in sets:
+        episodes += [dict(ep, start=ep["start"] + offset) for ep in s.episodes]
+        offset += len(next(iter(s.feats.values())))
+    return EpisodeSet({k: torch.cat([s.feats[k] for s in sets]) for k in kinds}, episodes)
 
 
 class FeatureCache:

@@ -66,8 +66,8 @@ class _Batcher:
         for b, ((steps, _), ep) in enumerate(zip(plans, eps)):
             for p, (t, pa, a) in enumerate(steps):
                 frame[b, p], prev[b, p], target[b, p] = ep["start"] + t, pa, a
-        img = m.image(self.feats[frame].float())
         q = m.question(m.words.encode_batch([ep["question"] for ep in eps]))
+        img = m.image(self.feats[frame].float().flatten(0, 1), q.repeat_interleave(P, 0)).view(B, P, -1)
         logits, hs, hidden = [], [], None
         for p in range(P):
             lg, hidden = m.planner_step(img[:, p], q, prev[:, p], hidden)
@@ -83,7 +83,7 @@ class _Batcher:
             return l_plan, stats
         rb, rf, rp, ry = (torch.tensor(c) for c in zip(*rows))
         h = torch.stack(hs, 1)[rb, rp]
-        c_logits = m.controller_logits(m.image(self.feats[rf].float()), torch.full_like(rb, FORWARD), h)
+        c_logits = m.controller_logits(m.image(self.feats[rf].float(), q[rb]), torch.full_like(rb, FORWARD), h)
         l_ctrl = F.cross_entropy(c_logits, ry)
         stats.update(ctrl_correct=int((c_logits.argmax(1) == ry).sum()), ctrl_n=len(rows))
         return l_plan + l_ctrl, stats

@@ -1,11 +1,15 @@
 """The training pipeline behind ``mjembodied train``: cached stages over simulator data.
 
-Layout of the data folder::
+Houses come from the house store (``mjembodied.houses.path``). Layout of the data folder::
 
-    houses/<seed>/               generated houses (training and validation seeds)
     encoder_<kind>.pt            pre-trained visual encoder (state dict + history + classes)
-    <task>_<split>.pt            oracle episodes with cached frozen features per encoder kind
-    <task>_<split>.frames        their raw uint8 224×224 RGB frames (to encode for a new kind)
+    <task>_<split>/<house>.pt    oracle episodes of one house with cached frozen features
+    <task>_<split>/<house>.frames  their raw uint8 224×224 RGB frames (to encode for a new kind)
+    views_<task>_<split>/        target-view examples, likewise per house
+    dagger_<model>_<round>_<digest>/  DAgger episodes driven by that exact model
+
+Every per-house shard has its own seeded generator (:mod:`.shards`), so ``--workers`` changes
+only the speed, never the data.
 """
 
 from __future__ import annotations
@@ -21,38 +25,48 @@ import torch
 from mjembodied.render.scene_io import write_atomic
 
 from .. import registry
-from ..checkpoint import save_checkpoint
+from ..checkpoint import save_checkpoint, state_digest
 from ..vocab import Vocab
 from . import simdata
 from .answer_sl import accuracy, train_answerer
-from .data import EpisodeSet, FeatureCache, encode_frame_file
+from .data import EpisodeSet
 from .nav_bc import train_navigator
 from .pretrain import pretrain_encoder
+from .shards import build_shards, load_shards
 
 EPOCHS = {"navigator": 40, "qa": 60, "evr": 60, "qa-question-only": 60}
 # Episodes a house: spawn distances cycled through, share of random (recovery) actions.
 EPISODES = {"eqa": {"spawns": (10, 30, 50), "per_house": 12, "noise": 0.1},
             "evr": {"spawns": (6,), "per_house": 12, "noise": 0.0}}
 VIEWS_PER_HOUSE = 10
+SPLIT_ID = {"train": 0, "val": 1}
+# The answer prior and the encoder's pre-training views come from the first BASE_HOUSES
+# training (BASE_VAL_HOUSES validation) houses, whatever --train-houses is: both stay fixed
+# as the data grows.
+BASE_HOUSES, BASE_VAL_HOUSES = 40, 6
 TASK_OF = {"navigator": "eqa", "qa": "eqa", "qa-question-only": "eqa", "evr": "evr"}
 
 
 class Pipeline:
     def __init__(self, data_dir, train_houses: int = 40, val_houses: int = 6, seed: int = 0,
                  pretrain_epochs: int = 4, pretrain_views: int = 60, view_houses: int = 120,
-                 color: bool = False, log=print):
+                 color: bool = False, workers: int = 1, log=print):
         self.dir = Path(data_dir)
         self.dir.mkdir(parents=True, exist_ok=True)
         self.n_train, self.n_val, self.seed = train_houses, val_houses, seed
         self.pretrain_epochs, self.pretrain_views = pretrain_epochs, pretrain_views
         self.view_houses = view_houses
         self.color = color
+        self.workers = max(1, int(workers))
         self.log = log
 
     # ---- stages ---------------------------------------------------------------------
-    def houses(self, split: str) -> list[Path]:
-        seeds = simdata.split_seeds(split, self.n_train if split == "train" else self.n_val)
-        return simdata.house_folders(seeds, self.dir / "houses")
+    def seeds(self, split: str, n: int | None = None) -> list[int]:
+        """The first ``n`` (default: ``train_houses`` / ``val_houses``) house seeds of ``split``."""
+        return simdata.split_seeds(split, n if n is not None else (self.n_train if split == "train" else self.n_val))
+
+    def houses(self, split: str, n: int | None = None) -> list[Path]:
+        return simdata.house_folders(self.seeds(split, n))
 
     def prior(self):
         """EQA answer prior over the training houses (entropy-balances train, val and test
@@ -61,7 +75,7 @@ class Pipeline:
         path = self.dir / "answer_prior.json"
         if path.is_file():
             return AnswerPrior.from_json(json.loads(path.read_text()))
-        prior = simdata.answer_prior(self.houses("train"))
+        prior = simdata.answer_prior(self.houses("train", BASE_HOUSES))
         write_atomic(path, lambda tmp: Path(tmp).write_text(json.dumps(prior.to_json())))
         return prior
 
@@ -70,10 +84,7 @@ class Pipeline:
         if path.is_file():
             return torch.load(path, map_location="cpu", weights_only=True)["state_dict"]
         t0 = time.time()
-        rng = np.random.default_rng([self.seed, 1])
-        data = simdata.pretrain_views(self.houses("train"), self.pretrain_views, rng)
-        val = simdata.pretrain_views(self.houses("val"), max(8, self.pretrain_views // 4),
-                                     np.random.default_rng([self.seed, 2]))
+        data, val = self.pretrain_data("train"), self.pretrain_data("val")
         state, history = pretrain_encoder(kind, data, len(data["classes"]), epochs=self.pretrain_epochs,
                                           seed=self.seed, resume_path=self.dir / f"encoder_{kind.replace('/', '+')}.resume.pt",
                                           val=val, log=self.log)
@@ -83,59 +94,65 @@ class Pipeline:
         self.log(f"pre-trained {kind} encoder in {time.time() - t0:.0f}s: {history[-1]}")
         return state
 
-    def episodes(self, task: str, split: str, kind: str) -> EpisodeSet:
-        """Oracle episodes of ``task`` on ``split`` houses with ``kind`` features (cached; the
-        raw frames are kept beside them so a later encoder needs no new simulation)."""
-        path, frames = self.dir / f"{task}_{split}.pt", self.dir / f"{task}_{split}.frames"
+    def pretrain_data(self, split: str) -> dict:
+        """Pre-training views (:func:`simdata.pretrain_views`) of the first ``BASE_HOUSES``
+        training or ``BASE_VAL_HOUSES`` validation houses, cached (shared by every encoder)."""
+        per_house = self.pretrain_views if split == "train" else max(8, self.pretrain_views // 4)
+        path = self.dir / f"pretrain_views_{split}_{per_house}.npz"
         if path.is_file():
-            data = EpisodeSet.load(path)
-            if kind not in data.feats:
-                data.feats[kind] = encode_frame_file(frames, kind, self.encoder(kind))
-                data.save(path)
-            return data
-        cache = FeatureCache.from_state_dicts({kind: self.encoder(kind)}, frame_file=frames)
-        rng = np.random.default_rng([self.seed, 3, 0 if split == "train" else 1])
-        spec = EPISODES[task]
-        eps = simdata.oracle_episodes(task, self.houses(split), cache, rng, spawns=spec["spawns"],
-                                      per_house=spec["per_house"], noise=spec["noise"],
-                                      prior=self.prior() if task == "eqa" else None, log=self.log)
-        data = EpisodeSet(cache.tensors(), eps)
-        data.save(path)
+            with np.load(path) as z:
+                data = {k: z[k] for k in z.files}
+            return dict(data, classes=list(data["classes"]), colors=list(data["colors"]))
+        n = BASE_HOUSES if split == "train" else BASE_VAL_HOUSES
+        data = simdata.pretrain_views(self.houses(split, n), per_house,
+                                      np.random.default_rng([self.seed, 1 if split == "train" else 2]))
+
+        def write(tmp):
+            with open(tmp, "wb") as f:
+                np.savez(f, **data)
+        write_atomic(path, write)
         return data
+
+    def _build(self, fn: str, task: str, split: str, name: str, seeds, stream, **kwargs) -> list[Path]:
+        return build_shards(fn, task, seeds, self.dir / name, [self.seed, *stream, SPLIT_ID[split]],
+                            kwargs, workers=self.workers, desc=name)
+
+    def _load(self, paths, kind: str) -> EpisodeSet:
+        return load_shards(paths, kind, self.encoder(kind), workers=self.workers)
+
+    def episode_shards(self, task: str, split: str) -> list[Path]:
+        """Per-house shards of oracle episodes of ``task`` on ``split`` houses (frames;
+        generated on first use under ``<task>_<split>/``)."""
+        spec = EPISODES[task]
+        return self._build("oracle_episodes", task, split, f"{task}_{split}", self.seeds(split), [3],
+                           spawns=spec["spawns"], per_house=spec["per_house"], noise=spec["noise"],
+                           prior=self.prior() if task == "eqa" else None)
+
+    def episodes(self, task: str, split: str, kind: str) -> EpisodeSet:
+        """Oracle episodes of ``task`` on ``split`` houses with ``kind`` features."""
+        return self._load(self.episode_shards(task, split), kind)
+
+    def view_shards(self, task: str, split: str) -> list[Path]:
+        """Per-house shards of target-view answering examples (:func:`simdata.target_views`)
+        on ``view_houses`` training houses (a superset of the episode houses) or the
+        validation houses."""
+        n = self.view_houses if split == "train" else self.n_val
+        return self._build("target_views", task, split, f"views_{task}_{split}", self.seeds(split, n), [7],
+                           per_house=VIEWS_PER_HOUSE, prior=self.prior() if task == "eqa" else None)
 
     def views(self, task: str, split: str, kind: str) -> EpisodeSet:
-        """Target-view answering examples (:func:`simdata.target_views`) on ``view_houses``
-        training houses (a superset of the episode houses) or the validation houses."""
-        path = self.dir / f"views_{task}_{split}.pt"
-        if path.is_file():
-            return EpisodeSet.load(path)
-        n = self.view_houses if split == "train" else self.n_val
-        folders = simdata.house_folders(simdata.split_seeds(split, n), self.dir / "houses")
-        cache = FeatureCache.from_state_dicts({kind: self.encoder(kind)})
-        rng = np.random.default_rng([self.seed, 7, 0 if split == "train" else 1, 0 if task == "eqa" else 1])
-        eps = simdata.target_views(task, folders, cache, rng, per_house=VIEWS_PER_HOUSE,
-                                   prior=self.prior() if task == "eqa" else None, log=self.log)
-        data = EpisodeSet(cache.tensors(), eps)
-        data.save(path)
-        return data
+        return self._load(self.view_shards(task, split), kind)
 
-    # ---- training -------------------------------------------------------------------
     def dagger(self, model, name: str, round_: int, houses: int, beta: float) -> EpisodeSet:
         """Episodes driven by ``model`` on training houses with closed-loop oracle labels."""
-        kind = model.config["encoder"]
-        path = self.dir / f"dagger_{name}_{round_}.pt"
-        if path.is_file():
-            return EpisodeSet.load(path)
-        cache = FeatureCache.from_state_dicts({kind: self.encoder(kind)})
-        rng = np.random.default_rng([self.seed, 5, round_])
         model.eval()
-        eps = simdata.oracle_episodes("eqa", self.houses("train")[:houses], cache, rng,
-                                      spawns=EPISODES["eqa"]["spawns"], per_house=EPISODES["eqa"]["per_house"],
-                                      policy=model, beta=beta, prior=self.prior(), log=self.log)
-        data = EpisodeSet(cache.tensors(), eps)
-        data.save(path)
-        return data
+        digest = state_digest(model)[:10]
+        paths = self._build("oracle_episodes", "eqa", "train", f"dagger_{name}_{round_}_{digest}",
+                            self.seeds("train", houses), [5, round_], spawns=EPISODES["eqa"]["spawns"],
+                            per_house=EPISODES["eqa"]["per_house"], policy=model, beta=beta, prior=self.prior())
+        return self._load(paths, model.config["encoder"])
 
+    # ---- training -------------------------------------------------------------------
     def train(self, name: str, out, epochs: int | None = None, dagger_rounds: int = 0,
               dagger_houses: int = 20, dagger_beta: float = 0.3) -> dict:
         out = Path(out)

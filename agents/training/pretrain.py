@@ -75,7 +75,9 @@ def pretrain_encoder(kind: str, data: dict, num_classes: int, epochs: int = 4, b
 
 
 def evaluate(net, data, batch: int = 64) -> dict:
-    correct = valid = 0
+    """Held-out segmentation pixel accuracy, depth L1 (m) and, for a colour variant, the
+    palette-colour pixel accuracy on object main parts."""
+    correct = valid = c_correct = c_valid = 0
     depth_err = 0.0
     for i in range(0, len(data["rgb"]), batch):
         rgb = as_frames(torch.as_tensor(data["rgb"][i:i + batch]))
@@ -84,6 +86,13 @@ def evaluate(net, data, batch: int = 64) -> dict:
         mask = seg >= 0
         correct += int(((out["seg"].argmax(1) == seg) & mask).sum())
         valid += int(mask.sum())
+        if "color" in out and "color" in data:
+            col = torch.as_tensor(data["color"][i:i + batch]).long()
+            c_correct += int(((out["color"].argmax(1) == col) & (col >= 0)).sum())
+            c_valid += int((col >= 0).sum())
         depth_err += float((out["depth"][:, 0] * MAX_DEPTH - torch.as_tensor(data["depth"][i:i + batch]).float()
                             .clamp(0, MAX_DEPTH)).abs().mean()) * len(rgb)
-    return {"val_seg_acc": correct / max(valid, 1), "val_depth_l1": depth_err / len(data["rgb"])}
+    metrics = {"val_seg_acc": correct / max(valid, 1), "val_depth_l1": depth_err / len(data["rgb"])}
+    if c_valid:
+        metrics["val_color_acc"] = c_correct / c_valid
+    return metrics

@@ -1,6 +1,7 @@
 """Training data from the simulator: houses by seed split, pre-training views, oracle episodes.
 
-Seed splits (houses are generated on demand by :func:`mjembodied.houses.generate` and cached):
+Seed splits (houses come from the house store, :func:`mjembodied.houses.path`, which
+generates and caches them per seed and generator version):
 ``train`` = seeds 1000, 1001, ... and ``val`` (model selection) = 900..999, both inside
 ``mjembodied.houses.TRAIN_SEEDS``; ``test`` (the benchmark) = 10000, 10001, ... inside
 ``EVAL_SEEDS`` — the range of the shipped ``eval_*`` houses. No test house is ever seen in
@@ -33,21 +34,11 @@ def split_seeds(split: str, n: int) -> list[int]:
     return list(range(first, first + n))
 
 
-def house_folders(seeds, cache_dir) -> list[Path]:
-    """Folders of the houses for ``seeds`` under ``cache_dir/<seed>``, generated if missing."""
+def house_folders(seeds) -> list[Path]:
+    """Folders of the houses for ``seeds`` in the house store (``mjembodied.houses.path``:
+    cached per seed and generator version, generated on first use)."""
     from mjembodied import houses
-
-    generate = getattr(houses, "generate", None)
-    if generate is None:  # the package __init__ not written yet
-        from mjembodied.houses.house import generate
-    cache_dir = Path(cache_dir)
-    out = []
-    for seed in tqdm(list(seeds), desc="houses", unit="house", leave=False):
-        folder = cache_dir / str(seed)
-        if not (folder / "house.json").is_file():
-            generate(seed).save(folder)
-        out.append(folder)
-    return out
+    return [houses.path(int(seed)) for seed in tqdm(list(seeds), desc="houses", unit="house", leave=False)]
 
 
 def seg_classes() -> list[str]:

@@ -16,6 +16,8 @@ Deterministic under --seed.
 
 from __future__ import annotations
 
+import os
+
 NAME = "train"
 HELP = "train a navigator (PACMAN, NAV-GRU, NAV-React, VIS-VGG), the QA or the EVR model"
 
@@ -42,6 +44,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--dagger-houses", type=int, default=20, help="training houses per DAgger round")
     parser.add_argument("--seed", type=int, default=0, help="seed for every random choice")
     parser.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
+    parser.add_argument("--workers", type=int, default=os.cpu_count() or 1,
+                        help="processes generating simulator data, one house each (default: all cores); "
+                             "the data does not depend on it")
 
 
 def run(args) -> int:
@@ -59,7 +64,7 @@ def run(args) -> int:
     pipe = Pipeline(args.data or f"{args.out}/data", train_houses=args.train_houses,
                     val_houses=args.val_houses, seed=args.seed,
                     pretrain_epochs=args.pretrain_epochs, pretrain_views=args.pretrain_views,
-                    view_houses=args.view_houses, color=args.color_pretraining)
+                    view_houses=args.view_houses, color=args.color_pretraining, workers=args.workers)
     result = pipe.train(args.model, args.out, epochs=args.epochs, dagger_rounds=args.dagger_rounds,
                         dagger_houses=args.dagger_houses)
     result["args"] = {k: v for k, v in vars(args).items() if not k.startswith("_")}

@@ -1,0 +1,48 @@
+"""Per-house data shards: the data does not depend on the worker count, finished houses are
+re-used, features are added from the stored frames."""
+
+import numpy as np
+import torch
+
+from mjembodied.agents.encoders import build_encoder
+from mjembodied.agents.training.data import EpisodeSet
+from mjembodied.agents.training.shards import build_shards, load_shards
+
+SEEDS = [900, 901]  # validation-split houses
+KWARGS = {"spawns": (3,), "per_house": 2}
+
+
+def _build(folder, workers):
+    return build_shards("oracle_episodes", "eqa", SEEDS, folder, [0, 3, 1], KWARGS, workers=workers)
+
+
+def test_shards_are_identical_for_any_worker_count_and_reused(tmp_path):
+    one, two = _build(tmp_path / "w1", 1), _build(tmp_path / "w2", 2)
+    for a, b in zip(one, two):
+        assert EpisodeSet.load(a).episodes == EpisodeSet.load(b).episodes
+        assert a.with_suffix(".frames").read_bytes() == b.with_suffix(".frames").read_bytes()
+    assert all(len(EpisodeSet.load(p)) == 2 for p in one)
+
+    stamp = one[0].stat().st_mtime_ns
+    one[1].unlink()  # as if the run was killed while this house was in progress
+    again = _build(tmp_path / "w1", 1)
+    assert again[0].stat().st_mtime_ns == stamp  # the finished house is not redone
+    assert EpisodeSet.load(again[1]).episodes == EpisodeSet.load(two[1]).episodes
+    assert not list((tmp_path / "w1").glob("*.tmp*"))  # no half-written file left
+
+
+def test_load_shards_encodes_the_stored_frames(tmp_path):
+    paths = _build(tmp_path, 1)
+    torch.manual_seed(0)
+    enc = build_encoder("eqa_cnn").eval()
+    data = load_shards(paths, "eqa_cnn", enc.state_dict())
+    first = EpisodeSet.load(paths[0])
+    assert "eqa_cnn" in first.feats  # saved back with the features
+    assert len(data) == 4 and data.feats["eqa_cnn"].shape[1] == 3200
+    ep = data.episodes[2]  # first episode of the second house: rows shifted past the first house
+    assert ep["start"] == sum(e["length"] for e in first.episodes)
+    frames = np.fromfile(paths[1].with_suffix(".frames"), np.uint8).reshape(-1, 224, 224, 3)[:ep["length"]]
+    with torch.no_grad():
+        expect = enc(torch.as_tensor(frames).permute(0, 3, 1, 2).float() / 255).flatten(1).half()
+    got = data.feats["eqa_cnn"][ep["start"]:ep["start"] + ep["length"]]
+    assert torch.allclose(got.float(), expect.float(), atol=1e-2)
