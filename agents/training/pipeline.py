@@ -34,7 +34,7 @@ from .nav_bc import train_navigator
 from .pretrain import pretrain_encoder
 from .shards import build_shards, load_shards
 
-EPOCHS = {"navigator": 40, "qa": 60, "evr": 60, "qa-question-only": 60}
+EPOCHS = {"navigator": 20, "qa": 60, "evr": 60, "qa-question-only": 60}
 # Episodes a house: spawn distances cycled through, share of random (recovery) actions.
 EPISODES = {"eqa": {"spawns": (10, 30, 50), "per_house": 12, "noise": 0.1},
             "evr": {"spawns": (6,), "per_house": 12, "noise": 0.0}}
@@ -48,8 +48,8 @@ TASK_OF = {"navigator": "eqa", "qa": "eqa", "qa-question-only": "eqa", "evr": "e
 
 
 class Pipeline:
-    def __init__(self, data_dir, train_houses: int = 40, val_houses: int = 6, seed: int = 0,
-                 pretrain_epochs: int = 4, pretrain_views: int = 60, view_houses: int = 120,
+    def __init__(self, data_dir, train_houses: int = 120, val_houses: int = 12, seed: int = 0,
+                 pretrain_epochs: int = 6, pretrain_views: int = 60, view_houses: int = 360,
                  color: bool = False, workers: int = 1, log=print):
         self.dir = Path(data_dir)
         self.dir.mkdir(parents=True, exist_ok=True)
@@ -102,7 +102,7 @@ class Pipeline:
         if path.is_file():
             with np.load(path) as z:
                 data = {k: z[k] for k in z.files}
-            return dict(data, classes=list(data["classes"]), colors=list(data["colors"]))
+            return dict(data, classes=[str(c) for c in data["classes"]], colors=[str(c) for c in data["colors"]])
         n = BASE_HOUSES if split == "train" else BASE_VAL_HOUSES
         data = simdata.pretrain_views(self.houses(split, n), per_house,
                                       np.random.default_rng([self.seed, 1 if split == "train" else 2]))

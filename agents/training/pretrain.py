@@ -10,6 +10,8 @@ ignore), ``depth`` float32 ``(N, 56, 56)`` metres.
 
 from __future__ import annotations
 
+import math
+
 import torch
 import torch.nn.functional as F
 
@@ -44,7 +46,8 @@ def pretrain_encoder(kind: str, data: dict, num_classes: int, epochs: int = 4, b
                      lr: float = 1e-3, seed: int = 0, resume_path=None, val: dict | None = None,
                      log=print):
     """Train ``kind`` encoder + decoder on ``data``; returns (encoder state dict, history).
-    ``val``: held-out data in the same layout, for segmentation pixel accuracy per epoch."""
+    Adam with a cosine learning-rate decay to 10 %. ``val``: held-out data in the same layout;
+    its segmentation pixel accuracy is reported per epoch and picks the epoch kept."""
     torch.manual_seed(seed)  # initial weights: fixed by the seed
     colors = kind.endswith("/color")  # variant that also predicts the palette colour per pixel
     net = _Pretrainer(kind, num_classes, len(data["colors"]) if colors else 0)
@@ -52,6 +55,8 @@ def pretrain_encoder(kind: str, data: dict, num_classes: int, epochs: int = 4, b
     n = len(data["rgb"])
 
     def epoch_fn(epoch):
+        for group in opt.param_groups:  # cosine decay to 10 % (a function of the epoch: resumes exactly)
+            group["lr"] = lr * (0.1 + 0.45 * (1 + math.cos(math.pi * epoch / max(epochs - 1, 1))))
         order, tot = permutation(n, seed, epoch), [0.0, 0.0, 0.0]
         for i in range(0, n, batch):
             idx = order[i:i + batch]
@@ -70,7 +75,8 @@ def pretrain_encoder(kind: str, data: dict, num_classes: int, epochs: int = 4, b
         return evaluate(net, val) if val is not None else {}
 
     history = train_epochs(net, opt, epoch_fn, epochs, seed, resume_path, desc=f"pretrain {kind}",
-                           eval_fn=eval_fn if val is not None else None, log=log)
+                           eval_fn=eval_fn if val is not None else None, log=log,
+                           select="val_seg_acc" if val is not None else None)
     return net.encoder.state_dict(), history
 
 

@@ -2,14 +2,17 @@
 
 Each house's data (oracle / DAgger episodes or target views) is generated once, with its own
 generator ``numpy.random.default_rng([*stream, house_seed])``, and cached as
-``<folder>/<house>.pt`` (an :class:`EpisodeSet` of encoder features) beside
-``<house>.frames`` (the raw uint8 frames, to encode for an encoder trained later). So a run
+``<folder>/<house>.pt`` (an :class:`EpisodeSet`: the episodes, no features) beside
+``<house>.frames`` (the raw uint8 frames) and one ``<house>.<encoder>.feats`` per encoder
+that has encoded them. So a run
 over more houses re-uses every finished house, a killed run loses only the houses in
 progress, and the result does not depend on the number of workers.
 """
 
 from __future__ import annotations
 
+import hashlib
+import json
 import os
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from multiprocessing import get_context
@@ -18,7 +21,15 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from mjembodied.render.scene_io import write_atomic
+
 from .data import EpisodeSet, FeatureCache, concat, encode_frame_file
+
+
+def settings_digest(fn: str, task: str, stream, kwargs: dict) -> str:
+    plain = {k: v for k, v in kwargs.items() if k not in ("prior", "policy")}
+    blob = json.dumps([fn, task, list(stream), plain], sort_keys=True, default=list)
+    return hashlib.sha256(blob.encode()).hexdigest()[:8]
 
 
 def shard_path(folder, seed: int) -> Path:
@@ -43,17 +54,24 @@ def _make_shard(job: dict) -> str:
     return str(out)
 
 
+def feature_path(path, kind: str) -> Path:
+    """Where a shard's ``kind`` features live: ``<house>.<kind>.feats`` beside it (one file
+    per encoder, so runs encoding different kinds never overwrite each other)."""
+    return Path(path).with_suffix(f".{kind.replace('/', '+')}.feats")
+
+
 def _encode_shard(job: dict) -> str:
-    """Worker: add ``kind`` features, encoded from its frames, to one shard."""
+    """Worker: encode one shard's frames with ``kind`` → its feature file."""
     import torch
     torch.set_num_threads(1)
-    data = EpisodeSet.load(job["path"])
-    if len(data):
-        data.feats[job["kind"]] = encode_frame_file(Path(job["path"]).with_suffix(".frames"), job["kind"], job["state"])
+    path = Path(job["path"])
+    if len(EpisodeSet.load(path)):
+        feats = encode_frame_file(path.with_suffix(".frames"), job["kind"], job["state"])
     else:
-        data.feats[job["kind"]] = torch.zeros(0)
-    data.save(job["path"])
-    return job["path"]
+        feats = torch.zeros(0)
+    out = feature_path(path, job["kind"])
+    write_atomic(out, lambda tmp: torch.save(feats, tmp))
+    return str(out)
 
 
 def _run(worker, jobs, workers: int, desc: str) -> None:
@@ -76,8 +94,11 @@ def build_shards(fn: str, task: str, seeds, folder, stream, kwargs: dict, worker
     """Shard paths of ``simdata.<fn>(task, [house], cache, rng, **kwargs)`` for the house of
     every seed, generating the missing ones with ``workers`` processes (frames only: features
     are added by :func:`load_shards`). ``stream``: the seed prefix of each house's generator
-    (the house seed is appended)."""
+    (the house seed is appended). The folder name gets a digest of ``stream`` and the plain
+    ``kwargs`` (not ``prior`` / ``policy``: the caller names those), so shards made with other
+    settings are never mixed in."""
     folder = Path(folder)
+    folder = folder.with_name(f"{folder.name}-{settings_digest(fn, task, stream, kwargs)}")
     folder.mkdir(parents=True, exist_ok=True)
     paths = [shard_path(folder, s) for s in seeds]
     jobs = [{"fn": fn, "task": task, "seed": int(s), "out": str(p), "kwargs": kwargs, "stream": [*stream, int(s)]}
@@ -88,12 +109,10 @@ def build_shards(fn: str, task: str, seeds, folder, stream, kwargs: dict, worker
 
 def load_shards(paths, kind: str, encoder_state: dict, workers: int = 1) -> EpisodeSet:
     """The shards' episodes over concatenated ``kind`` features; shards without ``kind``
-    features get them from their frames first (``workers`` processes; re-saved with them)."""
+    features get them from their frames first (``workers`` processes)."""
+    import torch
     missing = [{"path": str(p), "kind": kind, "state": encoder_state}
-               for p in paths if kind not in EpisodeSet.load(p).feats]
+               for p in paths if not feature_path(p, kind).is_file()]
     _run(_encode_shard, missing, workers, f"encode {kind}")
-    sets = []
-    for path in paths:
-        data = EpisodeSet.load(path)
-        sets.append(EpisodeSet({kind: data.feats[kind]}, data.episodes))
-    return concat(sets)
+    return concat([EpisodeSet({kind: torch.load(feature_path(p, kind), map_location="cpu", weights_only=True)},
+                              EpisodeSet.load(p).episodes) for p in paths])

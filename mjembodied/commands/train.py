@@ -30,14 +30,15 @@ def add_arguments(parser) -> None:
     parser.add_argument("--model", required=True, help="model name (see above)")
     parser.add_argument("--out", required=True, help="output folder")
     parser.add_argument("--data", help="data cache folder shared between runs (default OUT/data)")
-    parser.add_argument("--train-houses", type=int, default=40, help="training houses (default 40)")
-    parser.add_argument("--val-houses", type=int, default=6, help="validation houses (default 6)")
-    parser.add_argument("--view-houses", type=int, default=120,
-                        help="qa/evr: training houses for extra target-view examples (default 120)")
-    parser.add_argument("--color-pretraining", action="store_true",
-                        help="qa/evr: use an encoder pre-trained to also predict object colours")
+    parser.add_argument("--train-houses", type=int, default=120, help="training houses (default 120)")
+    parser.add_argument("--val-houses", type=int, default=12, help="validation houses (default 12)")
+    parser.add_argument("--view-houses", type=int, default=360,
+                        help="qa/evr: training houses for extra target-view examples (default 360)")
+    parser.add_argument("--plain-encoder", action="store_true",
+                        help="qa/evr: use the navigators' encoder instead of the one pre-trained to also "
+                             "predict each object's palette colour (the default for answerers)")
     parser.add_argument("--epochs", type=int, help="training epochs (default: per model)")
-    parser.add_argument("--pretrain-epochs", type=int, default=4, help="encoder pre-training epochs")
+    parser.add_argument("--pretrain-epochs", type=int, default=6, help="encoder pre-training epochs (default 6)")
     parser.add_argument("--pretrain-views", type=int, default=60, help="pre-training views per house")
     parser.add_argument("--dagger-rounds", type=int, default=0,
                         help="navigators: DAgger rounds after behaviour cloning (default 0)")
@@ -64,7 +65,7 @@ def run(args) -> int:
     pipe = Pipeline(args.data or f"{args.out}/data", train_houses=args.train_houses,
                     val_houses=args.val_houses, seed=args.seed,
                     pretrain_epochs=args.pretrain_epochs, pretrain_views=args.pretrain_views,
-                    view_houses=args.view_houses, color=args.color_pretraining, workers=args.workers)
+                    view_houses=args.view_houses, color=not args.plain_encoder, workers=args.workers)
     result = pipe.train(args.model, args.out, epochs=args.epochs, dagger_rounds=args.dagger_rounds,
                         dagger_houses=args.dagger_houses)
     result["args"] = {k: v for k, v in vars(args).items() if not k.startswith("_")}

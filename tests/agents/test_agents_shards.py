@@ -6,7 +6,7 @@ import torch
 
 from mjembodied.agents.encoders import build_encoder
 from mjembodied.agents.training.data import EpisodeSet
-from mjembodied.agents.training.shards import build_shards, load_shards
+from mjembodied.agents.training.shards import build_shards, feature_path, load_shards
 
 SEEDS = [900, 901]  # validation-split houses
 KWARGS = {"spawns": (3,), "per_house": 2}
@@ -22,13 +22,16 @@ def test_shards_are_identical_for_any_worker_count_and_reused(tmp_path):
         assert EpisodeSet.load(a).episodes == EpisodeSet.load(b).episodes
         assert a.with_suffix(".frames").read_bytes() == b.with_suffix(".frames").read_bytes()
     assert all(len(EpisodeSet.load(p)) == 2 for p in one)
+    other = build_shards("oracle_episodes", "eqa", SEEDS[:1], tmp_path / "w1", [0, 3, 1],
+                         dict(KWARGS, per_house=1), workers=1)
+    assert other[0].parent != one[0].parent  # other settings: another folder, never mixed in
 
     stamp = one[0].stat().st_mtime_ns
     one[1].unlink()  # as if the run was killed while this house was in progress
     again = _build(tmp_path / "w1", 1)
     assert again[0].stat().st_mtime_ns == stamp  # the finished house is not redone
     assert EpisodeSet.load(again[1]).episodes == EpisodeSet.load(two[1]).episodes
-    assert not list((tmp_path / "w1").glob("*.tmp*"))  # no half-written file left
+    assert not list(again[0].parent.glob("*.tmp*"))  # no half-written file left
 
 
 def test_load_shards_encodes_the_stored_frames(tmp_path):
@@ -37,7 +40,7 @@ def test_load_shards_encodes_the_stored_frames(tmp_path):
     enc = build_encoder("eqa_cnn").eval()
     data = load_shards(paths, "eqa_cnn", enc.state_dict())
     first = EpisodeSet.load(paths[0])
-    assert "eqa_cnn" in first.feats  # saved back with the features
+    assert feature_path(paths[0], "eqa_cnn").is_file()  # kept for the next run
     assert len(data) == 4 and data.feats["eqa_cnn"].shape[1] == 3200
     ep = data.episodes[2]  # first episode of the second house: rows shifted past the first house
     assert ep["start"] == sum(e["length"] for e in first.episodes)
