@@ -110,10 +110,13 @@ def _encoder(kind: str, state: dict):
 
 
 @torch.no_grad()
-def encode_frame_file(path, kind: str, state: dict, size: int = 224, batch: int = 64) -> torch.Tensor:
-    """float16 ``(F, D)`` features of every frame stored in ``path`` by :class:`FeatureCache`."""
+def encode_frame_file(path, kind: str, state: dict, size: int = 224, batch: int = 64,
+                      rows=None) -> torch.Tensor:
+    """float16 ``(F, D)`` features of every frame stored in ``path`` by :class:`FeatureCache`
+    (or of the frames at ``rows`` only, in that order)."""
     frames = np.memmap(path, dtype=np.uint8, mode="r").reshape(-1, size, size, 3)
+    rows = np.arange(len(frames)) if rows is None else np.asarray(rows, dtype=np.int64)
     enc, out = _encoder(kind, state), []
-    for i in tqdm(range(0, len(frames), batch), desc=f"encode {kind}", unit="batch", leave=False):
-        out.append(enc(as_frames(np.asarray(frames[i:i + batch]))).flatten(1).half())
+    for i in tqdm(range(0, len(rows), batch), desc=f"encode {kind}", unit="batch", leave=False):
+        out.append(enc(as_frames(np.asarray(frames[rows[i:i + batch]]))).flatten(1).half())
     return torch.cat(out)

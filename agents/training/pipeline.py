@@ -25,6 +25,7 @@ import torch
 from mjembodied.render.scene_io import write_atomic
 
 from .. import registry
+from ..answerers import NUM_FRAMES
 from ..checkpoint import save_checkpoint, state_digest
 from ..vocab import Vocab
 from . import simdata
@@ -117,8 +118,8 @@ class Pipeline:
         return build_shards(fn, task, seeds, self.dir / name, [self.seed, *stream, SPLIT_ID[split]],
                             kwargs, workers=self.workers, desc=name)
 
-    def _load(self, paths, kind: str) -> EpisodeSet:
-        return load_shards(paths, kind, self.encoder(kind), workers=self.workers)
+    def _load(self, paths, kind: str, last: int | None = None) -> EpisodeSet:
+        return load_shards(paths, kind, self.encoder(kind), workers=self.workers, last=last)
 
     def episode_shards(self, task: str, split: str) -> list[Path]:
         """Per-house shards of oracle episodes of ``task`` on ``split`` houses (frames;
@@ -128,9 +129,10 @@ class Pipeline:
                            spawns=spec["spawns"], per_house=spec["per_house"], noise=spec["noise"],
                            prior=self.prior() if task == "eqa" else None)
 
-    def episodes(self, task: str, split: str, kind: str) -> EpisodeSet:
-        """Oracle episodes of ``task`` on ``split`` houses with ``kind`` features."""
-        return self._load(self.episode_shards(task, split), kind)
+    def episodes(self, task: str, split: str, kind: str, last: int | None = None) -> EpisodeSet:
+        """Oracle episodes of ``task`` on ``split`` houses with ``kind`` features (of each
+        episode's ``last`` frames only, if given: all an answerer reads)."""
+        return self._load(self.episode_shards(task, split), kind, last)
 
     def view_shards(self, task: str, split: str) -> list[Path]:
         """Per-house shards of target-view answering examples (:func:`simdata.target_views`)
@@ -160,7 +162,8 @@ class Pipeline:
         kind, arch = registry.MODELS[name]
         enc = feature_key(name, self.color)
         task = TASK_OF[kind]
-        train, val = self.episodes(task, "train", enc), self.episodes(task, "val", enc)
+        last = None if kind == "navigator" else NUM_FRAMES
+        train, val = self.episodes(task, "train", enc, last), self.episodes(task, "val", enc, last)
         words = Vocab.for_words(ep["question"] for ep in train.episodes).tokens
         labels = None
         if kind != "navigator":

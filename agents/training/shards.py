@@ -54,10 +54,26 @@ def _make_shard(job: dict) -> str:
     return str(out)
 
 
-def feature_path(path, kind: str) -> Path:
+def feature_path(path, kind: str, last: int | None = None) -> Path:
     """Where a shard's ``kind`` features live: ``<house>.<kind>.feats`` beside it (one file
-    per encoder, so runs encoding different kinds never overwrite each other)."""
-    return Path(path).with_suffix(f".{kind.replace('/', '+')}.feats")
+    per encoder, so runs encoding different kinds never overwrite each other);
+    ``<house>.<kind>.last<N>.feats`` for the last ``N`` frames of each episode only."""
+    tail = f".last{last}" if last else ""
+    return Path(path).with_suffix(f".{kind.replace('/', '+')}{tail}.feats")
+
+
+def _last_rows(episodes, last: int | None):
+    """Frame rows to encode (all, or each episode's last ``last``) and the episodes re-indexed
+    onto those rows."""
+    if not last:
+        return None, episodes
+    rows, out = [], []
+    for ep in episodes:
+        keep = list(range(ep["start"], ep["start"] + ep["length"]))[-last:]
+        out.append(dict(ep, start=len(rows), length=len(keep), actions=ep["actions"][-len(keep):],
+                        labels=ep.get("labels", ep["actions"])[-len(keep):], last_frames_only=True))
+        rows += keep
+    return rows, out
 
 
 def _encode_shard(job: dict) -> str:
@@ -65,11 +81,13 @@ def _encode_shard(job: dict) -> str:
     import torch
     torch.set_num_threads(1)
     path = Path(job["path"])
-    if len(EpisodeSet.load(path)):
-        feats = encode_frame_file(path.with_suffix(".frames"), job["kind"], job["state"])
+    episodes = EpisodeSet.load(path).episodes
+    if episodes:
+        rows, _ = _last_rows(episodes, job["last"])
+        feats = encode_frame_file(path.with_suffix(".frames"), job["kind"], job["state"], rows=rows)
     else:
         feats = torch.zeros(0)
-    out = feature_path(path, job["kind"])
+    out = feature_path(path, job["kind"], job["last"])
     write_atomic(out, lambda tmp: torch.save(feats, tmp))
     return str(out)
 
@@ -107,12 +125,13 @@ def build_shards(fn: str, task: str, seeds, folder, stream, kwargs: dict, worker
     return paths
 
 
-def load_shards(paths, kind: str, encoder_state: dict, workers: int = 1) -> EpisodeSet:
+def load_shards(paths, kind: str, encoder_state: dict, workers: int = 1, last: int | None = None) -> EpisodeSet:
     """The shards' episodes over concatenated ``kind`` features; shards without ``kind``
-    features get them from their frames first (``workers`` processes)."""
+    features get them from their frames first (``workers`` processes). ``last=N``: only each
+    episode's last N frames (what the answerers read), its episodes cut to those frames."""
     import torch
-    missing = [{"path": str(p), "kind": kind, "state": encoder_state}
-               for p in paths if not feature_path(p, kind).is_file()]
+    missing = [{"path": str(p), "kind": kind, "state": encoder_state, "last": last}
+               for p in paths if not feature_path(p, kind, last).is_file()]
     _run(_encode_shard, missing, workers, f"encode {kind}")
-    return concat([EpisodeSet({kind: torch.load(feature_path(p, kind), map_location="cpu", weights_only=True)},
-                              EpisodeSet.load(p).episodes) for p in paths])
+    return concat([EpisodeSet({kind: torch.load(feature_path(p, kind, last), map_location="cpu", weights_only=True)},
+                              _last_rows(EpisodeSet.load(p).episodes, last)[1]) for p in paths])

@@ -49,3 +49,9 @@ def test_load_shards_encodes_the_stored_frames(tmp_path):
         expect = enc(torch.as_tensor(frames).permute(0, 3, 1, 2).float() / 255).flatten(1).half()
     got = data.feats["eqa_cnn"][ep["start"]:ep["start"] + ep["length"]]
     assert torch.allclose(got.float(), expect.float(), atol=1e-2)
+    tail = load_shards(paths, "eqa_cnn", enc.state_dict(), last=2)  # what the answerers read
+    assert [e["length"] for e in tail.episodes] == [min(2, e["length"]) for e in data.episodes]
+    for full, cut in zip(data.episodes, tail.episodes):
+        a = data.feats["eqa_cnn"][full["start"] + full["length"] - cut["length"]:full["start"] + full["length"]]
+        assert torch.equal(a, tail.feats["eqa_cnn"][cut["start"]:cut["start"] + cut["length"]])
+        assert cut["question"] == full["question"] and cut["actions"] == full["actions"][-cut["length"]:]
