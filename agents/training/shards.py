@@ -44,6 +44,8 @@ def _make_shard(job: dict) -> str:
     torch.set_num_threads(1)
     house = simdata.house_folders([job["seed"]])[0]  # generated here if not yet in the store
     out = Path(job["out"])
+    if out.is_file():  # another run finished it meanwhile
+        return str(out)
     tmp_frames = out.with_suffix(f".frames.tmp{os.getpid()}")
     cache = FeatureCache({}, frame_file=tmp_frames)  # frames only; features come later
     rng = np.random.default_rng(job["stream"])
@@ -81,13 +83,15 @@ def _encode_shard(job: dict) -> str:
     import torch
     torch.set_num_threads(1)
     path = Path(job["path"])
+    out = feature_path(path, job["kind"], job["last"])
+    if out.is_file():  # another run finished it meanwhile
+        return str(out)
     episodes = EpisodeSet.load(path).episodes
     if episodes:
         rows, _ = _last_rows(episodes, job["last"])
         feats = encode_frame_file(path.with_suffix(".frames"), job["kind"], job["state"], rows=rows)
     else:
         feats = torch.zeros(0)
-    out = feature_path(path, job["kind"], job["last"])
     write_atomic(out, lambda tmp: torch.save(feats, tmp))
     return str(out)
 

@@ -4,14 +4,16 @@
   mjembodied train qa  --model qa|qa-question-only --out DIR
   mjembodied train evr --model evr --out DIR
 
-Stages, each cached under --data (default DIR/data) and re-used by later runs:
-houses generated on demand from the training seed range → visual encoder pre-trained once on
-segmentation + depth + reconstruction of egocentric views, then frozen → oracle episodes
-with cached per-frame features (training and validation houses, disjoint seeds) →
-behaviour cloning (navigators) or supervised training (QA / EVR). Writes DIR/<model>.pt
-(a checkpoint `mjembodied.agents.load(name, path=...)` reads), DIR/train.json (arguments,
-per-epoch history, validation figures). A killed run resumes from DIR/<model>.resume.pt.
-Deterministic under --seed.
+Stages, each cached under --data (default DIR/data) and re-used by later runs: a visual
+encoder pre-trained once on segmentation + depth + reconstruction (+ palette colour for the
+answerers) of egocentric views in training houses, then frozen → oracle episodes (and, for
+qa/evr, target views) on training and validation houses (disjoint seeds), one shard per house
+made by --workers processes → per-encoder features of their frames → behaviour cloning with
+optional DAgger rounds (navigators) or supervised training (QA / EVR), keeping the epoch best
+on the validation houses. Writes DIR/<model>.pt (a checkpoint
+`mjembodied.agents.load(name, path=...)` reads) and DIR/train.json (arguments, per-epoch
+history, validation figures). A killed run resumes: finished houses are kept, training
+continues from DIR/<model>.resume.pt. Deterministic under --seed.
 """
 
 from __future__ import annotations
