@@ -2,11 +2,14 @@
 
 Houses come from the house store (``mjembodied.houses.path``). Layout of the data folder::
 
-    encoder_<kind>.pt            pre-trained visual encoder (state dict + history + classes)
-    <task>_<split>/<house>.pt    oracle episodes of one house with cached frozen features
-    <task>_<split>/<house>.frames  their raw uint8 224×224 RGB frames (to encode for a new kind)
-    views_<task>_<split>/        target-view examples, likewise per house
-    dagger_<model>_<round>_<digest>/  DAgger episodes driven by that exact model
+    answer_prior.json              EQA answer prior (entropy balancing) of BASE_HOUSES houses
+    pretrain_views_<split>_<n>.npz encoder pre-training views, shared by every encoder
+    encoder_<kind>.pt              pre-trained visual encoder (state dict + history + classes)
+    <task>_<split>-<digest>/       oracle episodes, one shard per house (:mod:`.shards`):
+        <house>.pt                 its episodes; <house>.frames its uint8 224×224 RGB frames;
+        <house>.<kind>[.last5].feats  frozen features of one encoder (all or the last 5 frames)
+    views_<task>_<split>-<digest>/ target-view examples, likewise
+    dagger_<model>_<round>_<weights digest>-<digest>/  DAgger episodes driven by that model
 
 Every per-house shard has its own seeded generator (:mod:`.shards`), so ``--workers`` changes
 only the speed, never the data.

@@ -4,9 +4,8 @@ Each house's data (oracle / DAgger episodes or target views) is generated once, 
 generator ``numpy.random.default_rng([*stream, house_seed])``, and cached as
 ``<folder>/<house>.pt`` (an :class:`EpisodeSet`: the episodes, no features) beside
 ``<house>.frames`` (the raw uint8 frames) and one ``<house>.<encoder>.feats`` per encoder
-that has encoded them. So a run
-over more houses re-uses every finished house, a killed run loses only the houses in
-progress, and the result does not depend on the number of workers.
+that has encoded them. So a run over more houses re-uses every finished house, a killed run
+loses only the houses in progress, and the result does not depend on the number of workers.
 """
 
 from __future__ import annotations
