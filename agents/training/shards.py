@@ -18,6 +18,7 @@ from multiprocessing import get_context
 from pathlib import Path
 
 import numpy as np
+import torch
 from tqdm import tqdm
 
 from mjembodied.render.scene_io import write_atomic
@@ -37,16 +38,14 @@ def shard_path(folder, seed: int) -> Path:
 
 def _make_shard(job: dict) -> str:
     """Worker: generate one house's shard (``job`` as built by :func:`build_shards`)."""
-    import torch
-
     from . import simdata
-    torch.set_num_threads(1)
-    house = simdata.house_folders([job["seed"]])[0]  # generated here if not yet in the store
     out = Path(job["out"])
     if out.is_file():  # another run finished it meanwhile
         return str(out)
+    torch.set_num_threads(1)
+    house = simdata.house_folders([job["seed"]])[0]  # generated here if not yet in the store
     tmp_frames = out.with_suffix(f".frames.tmp{os.getpid()}")
-    cache = FeatureCache({}, frame_file=tmp_frames)  # frames only; features come later
+    cache = FeatureCache({}, frame_file=tmp_frames)  # keeps the frames only; features come later
     rng = np.random.default_rng(job["stream"])
     fn = getattr(simdata, job["fn"])
     episodes = fn(job["task"], [house], cache, rng, log=lambda *a: None, **job["kwargs"])
@@ -72,14 +71,13 @@ def _last_rows(episodes, last: int | None):
     for ep in episodes:
         keep = list(range(ep["start"], ep["start"] + ep["length"]))[-last:]
         out.append(dict(ep, start=len(rows), length=len(keep), actions=ep["actions"][-len(keep):],
-                        labels=ep.get("labels", ep["actions"])[-len(keep):], last_frames_only=True))
+                        labels=ep.get("labels", ep["actions"])[-len(keep):]))
         rows += keep
     return rows, out
 
 
 def _encode_shard(job: dict) -> str:
     """Worker: encode one shard's frames with ``kind`` → its feature file."""
-    import torch
     torch.set_num_threads(1)
     path = Path(job["path"])
     out = feature_path(path, job["kind"], job["last"])
@@ -132,7 +130,6 @@ def load_shards(paths, kind: str, encoder_state: dict, workers: int = 1, last: i
     """The shards' episodes over concatenated ``kind`` features; shards without ``kind``
     features get them from their frames first (``workers`` processes). ``last=N``: only each
     episode's last N frames (what the answerers read), its episodes cut to those frames."""
-    import torch
     missing = [{"path": str(p), "kind": kind, "state": encoder_state, "last": last}
                for p in paths if not feature_path(p, kind, last).is_file()]
     _run(_encode_shard, missing, workers, f"encode {kind}")
