@@ -5,12 +5,16 @@
   MLP over the answer vocabulary. The attention runs over every cell of each frame's feature
   map (spatio-temporal), not just over whole frames: a colour question must find one object.
 * ``evr`` — :class:`EVRModel`: the same attention pooling with a learned query instead of a
-  question, an MLP over the object categories (names the target the agent looks at).
+  question, an MLP over the object categories. It reads the episode's *first* frame too, then
+  the last 4: the EVR task defines the target as the object in the middle of the first view,
+  and from the last frames alone an object stacked on or under another (40 % of targets)
+  would be ambiguous.
 * ``qa-question-only`` — :class:`QuestionOnlyModel`: question LSTM → MLP, the blind baseline.
 
 ``logits(frames, question)`` takes the frames of ONE episode ``(T, 3, H, W)`` (or channel-last)
-and returns ``(1, A)``; training uses ``forward_features`` on cached per-frame features
-``(B, T, D)``.
+— all of them, or a window kept by :func:`mjembodied.episode.window.keep_window` — and returns
+``(1, A)`` from the frames :func:`frame_rows` picks; training uses ``forward_features`` on
+cached per-frame features ``(B, 5, D)``.
 """
 
 from __future__ import annotations
@@ -24,6 +28,16 @@ from .frames import as_frames
 from .vocab import Vocab
 
 NUM_FRAMES = 5
+
+
+def frame_rows(length: int, first: bool = False, n: int = NUM_FRAMES) -> list[int]:
+    """Indices of the ``n`` frames, of an episode's ``length``, that an answerer reads: the
+    last ``n``, or with ``first`` frame 0 and then the last ``n − 1``; frame 0 is repeated in
+    front when the episode is shorter."""
+    rows = list(range(max(1 if first else 0, length - (n - 1 if first else n)), length))
+    if first:
+        rows = [0] + rows
+    return [0] * (n - len(rows)) + rows
 
 
 class _Pooled(EmbodiedModel):
@@ -41,6 +55,7 @@ class _Pooled(EmbodiedModel):
     def __init__(self, config: dict):
         super().__init__(config)
         self.labels = Vocab(config["labels"])
+        self.reads_first = bool(config.get("first_frame", False))
         dim, heads = config.get("img_dim", 64), config.get("heads", 2)
         self.dim, self.heads = dim, heads
         channels, h, w = self.encoder.out_shape
@@ -86,24 +101,39 @@ class _Pooled(EmbodiedModel):
         return (logits, att.view(B, self.heads, T, h * w)) if return_attention else logits
 
     def logits(self, frames, question=None, return_features: str | None = None):
-        """Frames of one episode (its last ``T`` frames, normally 5) → ``(1, A)`` logits."""
+        """Frames of one episode (see :func:`frame_rows`) → ``(1, A)`` logits (and the named
+        layer's maps of each distinct frame read, in episode order)."""
+        frames, slots = self.select(frames)
         if return_features:
             feats, maps = self.encode(frames, return_layer=return_features)
         else:
             feats, maps = self.encode(frames), None
+        feats = feats[slots]
         if self.uses_question and question is None:
             raise ValueError(f"{self.name_for_errors()} needs the question")
         tokens = self.question_tokens(question) if self.uses_question else None
         out = self.forward_features(feats.unsqueeze(0), tokens)
         return (out, maps) if return_features else out
 
+    def select(self, frames) -> tuple[torch.Tensor, list[int]]:
+        """The distinct frames this model reads (:func:`frame_rows`) of an episode's frames (a
+        batch, or a list of single frames), in order, and which of them fills each of the
+        ``NUM_FRAMES`` slots."""
+        if getattr(frames, "ndim", 4) == 3:  # one frame
+            frames = frames[None]
+        rows = frame_rows(len(frames), self.reads_first)
+        used = sorted(set(rows))
+        if isinstance(frames, (list, tuple)):
+            picked = torch.cat([as_frames(frames[i]) for i in used])
+        else:
+            picked = as_frames(frames[used])
+        return picked, [used.index(r) for r in rows]
+
     @torch.no_grad()
     def answer(self, frames, question=None) -> str:
-        """The predicted answer / category name for the last ``NUM_FRAMES`` of ``frames``."""
+        """The predicted answer / category name from an episode's frames (all of them, or a
+        :func:`~mjembodied.episode.window.keep_window`)."""
         self.eval()
-        if isinstance(frames, (list, tuple)):
-            frames = torch.cat([as_frames(f) for f in frames[-NUM_FRAMES:]])
-        frames = as_frames(frames)[-NUM_FRAMES:]
         return self.labels.tokens[int(self.logits(frames, question).argmax(1).item())]
 
 

@@ -42,6 +42,11 @@ def state_digest(model) -> str:
     return _digest(json.dumps(model.config, sort_keys=True), model.state_dict())
 
 
+def weights_digest(state_dict: dict) -> str:
+    """sha256 hex over a state dict alone (names feature caches after the encoder's weights)."""
+    return _digest("", state_dict)
+
+
 def model_classes() -> dict:
     from .answerers import EVRModel, QAModel, QuestionOnlyModel
     from .navigators import Navigator

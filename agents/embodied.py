@@ -1,8 +1,8 @@
 """A complete embodied agent: a navigator plus the answerer that speaks at the end.
 
 ``EmbodiedAgent(navigator, answerer)`` — ``initial_state(question)``, ``act(observation,
-state) -> (action, state)`` (action index in ``ACTIONS``; the last ``NUM_FRAMES`` frames are
-kept in the state), ``answer(state) -> label`` (QA answer, EVR category). ``agent(name)``
+state) -> (action, state)`` (action index in ``ACTIONS``; the first and the last
+``NUM_FRAMES`` frames are kept in the state), ``answer(state) -> label`` (QA answer, EVR category). ``agent(name)``
 builds one from shipped checkpoints: a navigator name → that navigator with the QA model;
 ``evr`` → PACMAN with the EVR model; ``qa`` → PACMAN + QA.
 """
@@ -10,6 +10,8 @@ builds one from shipped checkpoints: a navigator name → that navigator with th
 from __future__ import annotations
 
 from .answerers import NUM_FRAMES
+from mjembodied.episode.window import keep_window
+
 from .frames import as_frames
 from .navigators import ACTIONS, STOP
 from .observations import frame_of
@@ -26,7 +28,7 @@ class EmbodiedAgent:
     def act(self, observation, state: dict):
         frame = frame_of(observation)
         action, nav = self.navigator.act(frame, state["nav"])
-        frames = (state["frames"] + [as_frames(frame)])[-NUM_FRAMES:]
+        frames = keep_window(state["frames"], as_frames(frame), NUM_FRAMES)
         return action, dict(state, nav=nav, frames=frames)
 
     def answer(self, state: dict) -> str:

@@ -11,6 +11,8 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from mjembodied.episode.window import keep_window
+
 from .answerers import NUM_FRAMES
 from .frames import as_frames
 from .navigators import STOP
@@ -30,7 +32,7 @@ def run_episode(env, navigator=None, answerer=None, spawn_steps: int | None = No
     pose0 = ts.observation["pose"]
     dists, frames, steps = [task.distance(pose0)], [], 0
     while True:
-        frames = (frames + [ts.observation["rgb"]])[-NUM_FRAMES:]
+        frames = keep_window(frames, ts.observation["rgb"], NUM_FRAMES)
         if navigator is None:  # closed loop: re-plan from the actual pose (controller drift)
             action = int(task.nav.plan(tuple(ts.observation["pose"]), ep.targets).actions[0])
         else:

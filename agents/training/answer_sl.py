@@ -6,14 +6,17 @@ from __future__ import annotations
 import torch
 import torch.nn.functional as F
 
-from ..answerers import NUM_FRAMES
+from ..answerers import frame_rows
 from .loop import fingerprint, permutation, train_epochs
 
 
-def last_frames(ep: dict, n: int = NUM_FRAMES) -> list[int]:
-    """Feature rows of the episode's last ``n`` frames (the first repeated if shorter)."""
-    rows = list(range(ep["start"], ep["start"] + ep["length"]))[-n:]
-    return [rows[0]] * (n - len(rows)) + rows
+def episode_rows(ep: dict, first: bool = False) -> list[int]:
+    """Feature rows of the frames an answerer reads of ``ep`` (:func:`frame_rows`). A target
+    view (no spawn view) stands its last frame, the target in the middle, in for the first."""
+    rows = [ep["start"] + i for i in frame_rows(ep["length"], first)]
+    if first and ep.get("source") == "target_views":
+        rows[0] = ep["start"] + ep["length"] - 1
+    return rows
 
 
 def label_of(model, ep: dict) -> str:
@@ -22,7 +25,8 @@ def label_of(model, ep: dict) -> str:
 
 def _tensors(model, episodes, feats):
     kind = model.config.get("pretraining", model.config["encoder"])
-    rows = torch.tensor([last_frames(ep) for ep in episodes])
+    first = getattr(model, "reads_first", False)
+    rows = torch.tensor([episode_rows(ep, first) for ep in episodes])
     x = feats[kind][rows].float() if model.kind != "qa-question-only" else torch.zeros(len(episodes), 1, 1)
     y = torch.tensor([model.labels.index.get(label_of(model, ep), -100) for ep in episodes])
     tokens = model.words.encode_batch([ep["question"] for ep in episodes]) if model.words else None

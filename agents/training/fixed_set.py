@@ -1,8 +1,9 @@
 """A small fixed evaluation set that the shipped checkpoints must reproduce exactly.
 
 ``make_fixed_set(path)`` runs the closed-loop oracle on two shipped evaluation houses
-(``eval_10000``, ``eval_10001``: seeds never used in training), keeps the last 5 frames of
-each EQA / EVR episode and every frame of two EQA episodes (at half resolution, 112²), and stores with them the
+(``eval_10000``, ``eval_10001``: seeds never used in training), keeps the 5 frames each
+answerer reads of each EQA / EVR episode (:func:`~mjembodied.agents.answerers.frame_rows`)
+and every frame of two EQA episodes (at half resolution, 112²), and stores with them the
 outputs of the shipped models (logits and accuracies). ``check_fixed_set(path)`` recomputes
 them from the shipped checkpoints and returns the largest deviation per model.
 
@@ -20,10 +21,10 @@ import torch
 HOUSES = ("eval_10000", "eval_10001")
 
 
-def _collect(task, per_house, spawn, seed):
+def _collect(task, per_house, spawn, seed, first=False):
     from mjembodied.houses import path as house_path
 
-    from ..answerers import NUM_FRAMES
+    from ..answerers import frame_rows
     from . import simdata
 
     class _Keep:  # a FeatureCache stand-in that keeps the frames themselves
@@ -44,11 +45,8 @@ def _collect(task, per_house, spawn, seed):
     eps = simdata.oracle_episodes(task, [house_path(h) for h in HOUSES], keep, np.random.default_rng(seed),
                                   spawns=(spawn,), per_house=per_house, prior=prior, log=lambda *a: None)
     frames = np.concatenate(keep.frames)
-    last = np.stack([frames[max(e["start"], e["start"] + e["length"] - NUM_FRAMES):e["start"] + e["length"]]
-                     if e["length"] >= NUM_FRAMES else
-                     np.concatenate([frames[e["start"]:e["start"] + 1].repeat(NUM_FRAMES - e["length"], 0),
-                                     frames[e["start"]:e["start"] + e["length"]]]) for e in eps])
-    return eps, frames, last
+    read = np.stack([frames[[e["start"] + i for i in frame_rows(e["length"], first)]] for e in eps])
+    return eps, frames, read
 
 
 @torch.no_grad()
@@ -82,7 +80,7 @@ def make_fixed_set(path, per_house: int = 3) -> Path:
     from ..navigators import START
 
     eqa, frames, last = _collect("eqa", per_house, 10, 0)
-    evr, _, evr_last = _collect("evr", per_house, 6, 1)
+    evr, _, evr_last = _collect("evr", per_house, 6, 1, first=True)
     nav_eps = eqa[:2]
     starts, pos = [], 0
     for e in nav_eps:

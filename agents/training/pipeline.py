@@ -3,11 +3,13 @@
 Houses come from the house store (``mjembodied.houses.path``). Layout of the data folder::
 
     answer_prior.json              EQA answer prior (entropy balancing) of BASE_HOUSES houses
-    pretrain_views_<split>_<n>.npz encoder pre-training views, shared by every encoder
-    encoder_<kind>.pt              pre-trained visual encoder (state dict + history + classes)
+    pretrain_views_<split>_<houses>x<n>.npz  encoder pre-training views, shared by every encoder
+    encoder_<kind>-<digest>.pt     pre-trained visual encoder (state dict + history + classes),
+                                   named after its pre-training settings
     <task>_<split>-<digest>/       oracle episodes, one shard per house (:mod:`.shards`):
         <house>.pt                 its episodes; <house>.frames its uint8 224×224 RGB frames;
-        <house>.<kind>[.last5].feats  frozen features of one encoder (all or the last 5 frames)
+        <house>.<kind>-<weights>[.last5].feats  frozen features of one encoder (all frames or
+                                   the last 5), named after the encoder's weights
     views_<task>_<split>-<digest>/ target-view examples, likewise
     dagger_<model>_<round>_<weights digest>-<digest>/  DAgger episodes driven by that model
 
@@ -17,6 +19,7 @@ only the speed, never the data.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import time
 from collections import Counter
@@ -35,7 +38,7 @@ from . import simdata
 from .answer_sl import accuracy, train_answerer
 from .data import EpisodeSet
 from .nav_bc import train_navigator
-from .pretrain import pretrain_encoder
+from .pretrain import PRETRAIN_VERSION, pretrain_encoder
 from .shards import build_shards, load_shards
 
 EPOCHS = {"navigator": 20, "qa": 60, "evr": 60, "qa-question-only": 60}
@@ -44,21 +47,24 @@ EPISODES = {"eqa": {"spawns": (10, 30, 50), "per_house": 12, "noise": 0.1},
             "evr": {"spawns": (6,), "per_house": 12, "noise": 0.0}}
 VIEWS_PER_HOUSE = 10
 SPLIT_ID = {"train": 0, "val": 1}
-# The answer prior and the encoder's pre-training views come from the first BASE_HOUSES
-# training (BASE_VAL_HOUSES validation) houses, whatever --train-houses is: both stay fixed
-# as the data grows.
-BASE_HOUSES, BASE_VAL_HOUSES = 40, 6
+# The answer prior comes from the first BASE_HOUSES training houses, the encoder's
+# pre-training views from the first --pretrain-houses training and PRETRAIN_VAL_HOUSES
+# validation houses (PRETRAIN_VAL_VIEWS each), whatever --train-houses is.
+BASE_HOUSES = 40
+PRETRAIN_VAL_HOUSES, PRETRAIN_VAL_VIEWS = 12, 15
 TASK_OF = {"navigator": "eqa", "qa": "eqa", "qa-question-only": "eqa", "evr": "evr"}
 
 
 class Pipeline:
     def __init__(self, data_dir, train_houses: int = 120, val_houses: int = 12, seed: int = 0,
-                 pretrain_epochs: int = 6, pretrain_views: int = 60, view_houses: int = 360,
+                 pretrain_epochs: int = 20, pretrain_views: int = 30, pretrain_houses: int = 120,
+                 view_houses: int = 360,
                  color: bool = False, workers: int = 1, log=print):
         self.dir = Path(data_dir)
         self.dir.mkdir(parents=True, exist_ok=True)
         self.n_train, self.n_val, self.seed = train_houses, val_houses, seed
         self.pretrain_epochs, self.pretrain_views = pretrain_epochs, pretrain_views
+        self.pretrain_houses = pretrain_houses
         self.view_houses = view_houses
         self.color = color
         self.workers = max(1, int(workers))
@@ -83,14 +89,22 @@ class Pipeline:
         write_atomic(path, lambda tmp: Path(tmp).write_text(json.dumps(prior.to_json())))
         return prior
 
+    def encoder_path(self, kind: str) -> Path:
+        """``encoder_<kind>-<digest>.pt``: the digest covers every pre-training setting, so a
+        change of settings (or of :data:`PRETRAIN_VERSION`) never re-uses an old encoder."""
+        settings = {"version": PRETRAIN_VERSION, "epochs": self.pretrain_epochs, "views": self.pretrain_views,
+                    "seed": self.seed, "houses": [self.pretrain_houses, PRETRAIN_VAL_HOUSES, PRETRAIN_VAL_VIEWS]}
+        digest = hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:8]
+        return self.dir / f"encoder_{kind.replace('/', '+')}-{digest}.pt"
+
     def encoder(self, kind: str) -> dict:
-        path = self.dir / f"encoder_{kind.replace('/', '+')}.pt"
+        path = self.encoder_path(kind)
         if path.is_file():
             return torch.load(path, map_location="cpu", weights_only=True)["state_dict"]
         t0 = time.time()
         data, val = self.pretrain_data("train"), self.pretrain_data("val")
         state, history = pretrain_encoder(kind, data, len(data["classes"]), epochs=self.pretrain_epochs,
-                                          seed=self.seed, resume_path=self.dir / f"encoder_{kind.replace('/', '+')}.resume.pt",
+                                          seed=self.seed, resume_path=path.with_suffix(".resume.pt"),
                                           val=val, log=self.log)
         blob = {"state_dict": state, "history": history, "classes": list(data["classes"]),
                 "seconds": time.time() - t0}
@@ -99,15 +113,16 @@ class Pipeline:
         return state
 
     def pretrain_data(self, split: str) -> dict:
-        """Pre-training views (:func:`simdata.pretrain_views`) of the first ``BASE_HOUSES``
-        training or ``BASE_VAL_HOUSES`` validation houses, cached (shared by every encoder)."""
-        per_house = self.pretrain_views if split == "train" else max(8, self.pretrain_views // 4)
-        path = self.dir / f"pretrain_views_{split}_{per_house}.npz"
+        """Pre-training views (:func:`simdata.pretrain_views`) of the first
+        ``pretrain_houses`` training or ``PRETRAIN_VAL_HOUSES`` validation houses, cached
+        (shared by every encoder)."""
+        n, per_house = ((self.pretrain_houses, self.pretrain_views) if split == "train"
+                        else (PRETRAIN_VAL_HOUSES, PRETRAIN_VAL_VIEWS))
+        path = self.dir / f"pretrain_views_{split}_{n}x{per_house}.npz"
         if path.is_file():
             with np.load(path) as z:
                 data = {k: z[k] for k in z.files}
             return dict(data, classes=[str(c) for c in data["classes"]], colors=[str(c) for c in data["colors"]])
-        n = BASE_HOUSES if split == "train" else BASE_VAL_HOUSES
         data = simdata.pretrain_views(self.houses(split, n), per_house,
                                       np.random.default_rng([self.seed, 1 if split == "train" else 2]))
 
@@ -121,8 +136,8 @@ class Pipeline:
         return build_shards(fn, task, seeds, self.dir / name, [self.seed, *stream, SPLIT_ID[split]],
                             kwargs, workers=self.workers, desc=name)
 
-    def _load(self, paths, kind: str, last: int | None = None) -> EpisodeSet:
-        return load_shards(paths, kind, self.encoder(kind), workers=self.workers, last=last)
+    def _load(self, paths, kind: str, last: int | None = None, first: bool = False) -> EpisodeSet:
+        return load_shards(paths, kind, self.encoder(kind), workers=self.workers, last=last, first=first)
 
     def episode_shards(self, task: str, split: str) -> list[Path]:
         """Per-house shards of oracle episodes of ``task`` on ``split`` houses (frames;
@@ -132,10 +147,12 @@ class Pipeline:
                            spawns=spec["spawns"], per_house=spec["per_house"], noise=spec["noise"],
                            prior=self.prior() if task == "eqa" else None)
 
-    def episodes(self, task: str, split: str, kind: str, last: int | None = None) -> EpisodeSet:
+    def episodes(self, task: str, split: str, kind: str, last: int | None = None,
+                 first: bool = False) -> EpisodeSet:
         """Oracle episodes of ``task`` on ``split`` houses with ``kind`` features (of each
-        episode's ``last`` frames only, if given: all an answerer reads)."""
-        return self._load(self.episode_shards(task, split), kind, last)
+        episode's ``last`` frames only, if given, and its first with ``first``: all an
+        answerer reads)."""
+        return self._load(self.episode_shards(task, split), kind, last, first)
 
     def view_shards(self, task: str, split: str) -> list[Path]:
         """Per-house shards of target-view answering examples (:func:`simdata.target_views`)
@@ -166,7 +183,8 @@ class Pipeline:
         enc = feature_key(name, self.color)
         task = TASK_OF[kind]
         last = None if kind == "navigator" else NUM_FRAMES
-        train, val = self.episodes(task, "train", enc, last), self.episodes(task, "val", enc, last)
+        first = bool(arch.get("first_frame"))  # EVR: the spawn view defines the target
+        train, val = self.episodes(task, "train", enc, last, first), self.episodes(task, "val", enc, last, first)
         words = Vocab.for_words(ep["question"] for ep in train.episodes).tokens
         labels = None
         if kind != "navigator":
@@ -222,8 +240,7 @@ def answer_prior(episodes) -> dict:
 
 
 def feature_key(name: str, color: bool = False) -> str:
-    """Which pre-trained encoder a model uses: the plain one of its architecture, or for the
-    answerers with ``color`` the colour-aware ``ARCH/color`` variant (pre-training also
-    predicts each object part's palette colour)."""
-    kind, arch = registry.MODELS[name]
-    return arch["encoder"] + "/color" if color and kind != "navigator" else arch["encoder"]
+    """Which pre-trained encoder a model uses: the plain one of its architecture, or with
+    ``color`` the colour-aware ``ARCH/color`` variant (pre-training also predicts each object
+    part's palette colour), which every model of that architecture then shares."""
+    return registry.MODELS[name][1]["encoder"] + ("/color" if color else "")

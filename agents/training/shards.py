@@ -3,8 +3,8 @@
 Each house's data (oracle / DAgger episodes or target views) is generated once, with its own
 generator ``numpy.random.default_rng([*stream, house_seed])``, and cached as
 ``<folder>/<house>.pt`` (an :class:`EpisodeSet`: the episodes, no features) beside
-``<house>.frames`` (the raw uint8 frames) and one ``<house>.<encoder>.feats`` per encoder
-that has encoded them. So a run over more houses re-uses every finished house, a killed run
+``<house>.frames`` (the raw uint8 frames) and one ``<house>.<encoder>-<weights>.feats`` per
+encoder that has encoded them. So a run over more houses re-uses every finished house, a killed run
 loses only the houses in progress, and the result does not depend on the number of workers.
 """
 
@@ -23,6 +23,7 @@ from tqdm import tqdm
 
 from mjembodied.render.scene_io import write_atomic
 
+from ..checkpoint import weights_digest
 from .data import EpisodeSet, FeatureCache, concat, encode_frame_file
 
 
@@ -54,22 +55,26 @@ def _make_shard(job: dict) -> str:
     return str(out)
 
 
-def feature_path(path, kind: str, last: int | None = None) -> Path:
-    """Where a shard's ``kind`` features live: ``<house>.<kind>.feats`` beside it (one file
-    per encoder, so runs encoding different kinds never overwrite each other);
-    ``<house>.<kind>.last<N>.feats`` for the last ``N`` frames of each episode only."""
-    tail = f".last{last}" if last else ""
-    return Path(path).with_suffix(f".{kind.replace('/', '+')}{tail}.feats")
+def feature_path(path, kind: str, last: int | None = None, tag: str = "", first: bool = False) -> Path:
+    """Where a shard's ``kind`` features live: ``<house>.<kind>-<tag>.feats`` beside it, with
+    ``tag`` naming the encoder's weights (one file per encoder, so runs encoding with
+    different encoders never overwrite or re-use each other's features);
+    ``<house>.<kind>-<tag>.last<N>.feats`` for the last ``N`` frames of each episode only
+    (``.first+last<N>`` with its first frame too)."""
+    tail = (".first+" if first else ".") + f"last{last}" if last else ""
+    tag = f"-{tag}" if tag else ""
+    return Path(path).with_suffix(f".{kind.replace('/', '+')}{tag}{tail}.feats")
 
 
-def _last_rows(episodes, last: int | None):
-    """Frame rows to encode (all, or each episode's last ``last``) and the episodes re-indexed
-    onto those rows."""
+def _last_rows(episodes, last: int | None, first: bool = False):
+    """Frame rows to encode (all, or each episode's last ``last``, after its first frame with
+    ``first``) and the episodes re-indexed onto those rows."""
     if not last:
         return None, episodes
     rows, out = [], []
     for ep in episodes:
-        keep = list(range(ep["start"], ep["start"] + ep["length"]))[-last:]
+        every = list(range(ep["start"], ep["start"] + ep["length"]))
+        keep = every if len(every) <= last + first else every[:1] * first + every[-last:]
         out.append(dict(ep, start=len(rows), length=len(keep), actions=ep["actions"][-len(keep):],
                         labels=ep.get("labels", ep["actions"])[-len(keep):]))
         rows += keep
@@ -80,12 +85,12 @@ def _encode_shard(job: dict) -> str:
     """Worker: encode one shard's frames with ``kind`` → its feature file."""
     torch.set_num_threads(1)
     path = Path(job["path"])
-    out = feature_path(path, job["kind"], job["last"])
+    out = feature_path(path, job["kind"], job["last"], job["tag"], job["first"])
     if out.is_file():  # another run finished it meanwhile
         return str(out)
     episodes = EpisodeSet.load(path).episodes
     if episodes:
-        rows, _ = _last_rows(episodes, job["last"])
+        rows, _ = _last_rows(episodes, job["last"], job["first"])
         feats = encode_frame_file(path.with_suffix(".frames"), job["kind"], job["state"], rows=rows)
     else:
         feats = torch.zeros(0)
@@ -126,12 +131,17 @@ def build_shards(fn: str, task: str, seeds, folder, stream, kwargs: dict, worker
     return paths
 
 
-def load_shards(paths, kind: str, encoder_state: dict, workers: int = 1, last: int | None = None) -> EpisodeSet:
+def load_shards(paths, kind: str, encoder_state: dict, workers: int = 1, last: int | None = None,
+                first: bool = False) -> EpisodeSet:
     """The shards' episodes over concatenated ``kind`` features; shards without ``kind``
     features get them from their frames first (``workers`` processes). ``last=N``: only each
-    episode's last N frames (what the answerers read), its episodes cut to those frames."""
-    missing = [{"path": str(p), "kind": kind, "state": encoder_state, "last": last}
-               for p in paths if not feature_path(p, kind, last).is_file()]
+    episode's last N frames (what the answerers read; ``first``: and its first frame), its
+    episodes cut to those frames.
+    Feature files are named after a digest of ``encoder_state``."""
+    tag = weights_digest(encoder_state)[:8]
+    missing = [{"path": str(p), "kind": kind, "state": encoder_state, "last": last, "tag": tag, "first": first}
+               for p in paths if not feature_path(p, kind, last, tag, first).is_file()]
     _run(_encode_shard, missing, workers, f"encode {kind}")
-    return concat([EpisodeSet({kind: torch.load(feature_path(p, kind, last), map_location="cpu", weights_only=True)},
-                              _last_rows(EpisodeSet.load(p).episodes, last)[1]) for p in paths])
+    return concat([EpisodeSet({kind: torch.load(feature_path(p, kind, last, tag, first), map_location="cpu",
+                                                weights_only=True)},
+                              _last_rows(EpisodeSet.load(p).episodes, last, first)[1]) for p in paths])

@@ -5,8 +5,8 @@
   mjembodied train evr --model evr --out DIR
 
 Stages, each cached under --data (default DIR/data) and re-used by later runs: a visual
-encoder pre-trained once on segmentation + depth + reconstruction (+ palette colour for the
-answerers) of egocentric views in training houses, then frozen → oracle episodes (and, for
+encoder pre-trained once on class-weighted segmentation + depth + reconstruction + palette
+colour of egocentric views in training houses, then frozen → oracle episodes (and, for
 qa/evr, target views) on training and validation houses (disjoint seeds), one shard per house
 made by --workers processes → per-encoder features of their frames → behaviour cloning with
 optional DAgger rounds (navigators) or supervised training (QA / EVR), keeping the epoch best
@@ -37,11 +37,13 @@ def add_arguments(parser) -> None:
     parser.add_argument("--view-houses", type=int, default=360,
                         help="qa/evr: training houses for extra target-view examples (default 360)")
     parser.add_argument("--plain-encoder", action="store_true",
-                        help="qa/evr: use the navigators' encoder instead of the one pre-trained to also "
-                             "predict each object's palette colour (the default for answerers)")
+                        help="use an encoder pre-trained without the palette-colour head (by default "
+                             "every model's encoder also learns each object's palette colour per pixel)")
     parser.add_argument("--epochs", type=int, help="training epochs (default: per model)")
-    parser.add_argument("--pretrain-epochs", type=int, default=6, help="encoder pre-training epochs (default 6)")
-    parser.add_argument("--pretrain-views", type=int, default=60, help="pre-training views per house")
+    parser.add_argument("--pretrain-epochs", type=int, default=20, help="encoder pre-training epochs (default 20)")
+    parser.add_argument("--pretrain-houses", type=int, default=120,
+                        help="training houses the encoder's pre-training views come from (default 120)")
+    parser.add_argument("--pretrain-views", type=int, default=30, help="pre-training views per house (default 30)")
     parser.add_argument("--dagger-rounds", type=int, default=0,
                         help="navigators: DAgger rounds after behaviour cloning (default 0)")
     parser.add_argument("--dagger-houses", type=int, default=20, help="training houses per DAgger round")
@@ -67,6 +69,7 @@ def run(args) -> int:
     pipe = Pipeline(args.data or f"{args.out}/data", train_houses=args.train_houses,
                     val_houses=args.val_houses, seed=args.seed,
                     pretrain_epochs=args.pretrain_epochs, pretrain_views=args.pretrain_views,
+                    pretrain_houses=args.pretrain_houses,
                     view_houses=args.view_houses, color=not args.plain_encoder, workers=args.workers)
     result = pipe.train(args.model, args.out, epochs=args.epochs, dagger_rounds=args.dagger_rounds,
                         dagger_houses=args.dagger_houses)

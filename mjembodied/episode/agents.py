@@ -87,7 +87,7 @@ class RandomAgent:
 class ModelAgent:
     """A trained navigator from ``mjembodied.agents`` plus its QA / EVR answerer."""
 
-    def __init__(self, name: str, answerer: str | None = None, n_frames: int = 5,
+    def __init__(self, name: str, answerer: str | None = None,
                  navigator_model=None, answerer_model=None):
         from .. import agents as agent_models
         self.name = name
@@ -95,7 +95,6 @@ class ModelAgent:
         self._answerer_name = answerer
         self._answerer_model = answerer_model
         self._models = agent_models
-        self.n_frames = n_frames
         self.answerer = None
 
     def reset(self, env):
@@ -117,7 +116,7 @@ class ModelAgent:
     def answer(self, observations, state):
         if self.answerer is None:
             return None
-        frames = np.stack([o["rgb"] for o in observations[-self.n_frames:]])
+        frames = np.stack([o["rgb"] for o in observations])  # the answerer picks its frames
         return self.answerer.answer(frames, getattr(self._task.episode, "question", None))
 
 

@@ -9,6 +9,7 @@ import numpy as np
 
 from ..env.controller import STOP
 from .metrics import episode_metrics
+from .window import keep_window
 
 
 @dataclass
@@ -30,7 +31,8 @@ def run_episode(env, agent, *, keep_frames: bool = False, keep_observations: int
                 seed=None, house_name=None) -> EpisodeResult:
     """Reset ``env``, let ``agent`` act until the episode ends; returns the record.
 
-    The agent answers (``agent.answer(last observations, state)``) just before it stops, or
+    The agent answers (``agent.answer(observations, state)``: the first and the last
+    ``keep_observations``, :func:`~.window.keep_window`) just before it stops, or
     before the last step the step limit allows. ``keep_frames`` keeps every egocentric frame
     (for video).
     """
@@ -58,7 +60,7 @@ def run_episode(env, agent, *, keep_frames: bool = False, keep_observations: int
                 answered = agent.answer(recent, state)
             action["answer"] = _answer_index(task, answered)
         ts = env.step(action)
-        recent = (recent + [ts.observation])[-keep_observations:]
+        recent = keep_window(recent, ts.observation, keep_observations)
         if keep_frames:
             frames.append(np.array(ts.observation["rgb"]))
     return EpisodeResult(build_record(env, agent, seed=seed, house_name=house_name), frames)

@@ -106,3 +106,28 @@ def test_react_has_no_memory():
 def test_unknown_names_suggest():
     with pytest.raises(ValueError, match="pacman"):
         agents.load("pacmann")
+
+
+def test_answerers_read_their_frames_of_a_whole_episode():
+    """QA reads the last 5 frames; EVR the first (its target's definition) and the last 4 —
+    of a whole episode or of the window an agent keeps."""
+    from mjembodied.agents.answerers import frame_rows
+    from mjembodied.episode.window import keep_window
+
+    assert frame_rows(9) == [4, 5, 6, 7, 8] and frame_rows(9, first=True) == [0, 5, 6, 7, 8]
+    assert frame_rows(2) == [0, 0, 0, 0, 1] and frame_rows(2, first=True) == [0, 0, 0, 0, 1]
+    kept = []
+    for i in range(9):
+        kept = keep_window(kept, i)
+    assert kept == [0, 4, 5, 6, 7, 8]
+    episode = torch.rand(9, 3, 224, 224, generator=torch.Generator().manual_seed(0))
+    for name, first in (("qa", False), ("evr", True)):
+        model = _build(name).eval()
+        with torch.no_grad():
+            base = model.logits(episode, "what color is the sofa")
+            assert torch.equal(base, model.logits(episode[[0, 4, 5, 6, 7, 8]], "what color is the sofa"))
+            for frame, read in ((0, first), (2, False), (8, True)):
+                changed = episode.clone()
+                changed[frame] = 1 - changed[frame]
+                moved = not torch.allclose(base, model.logits(changed, "what color is the sofa"))
+                assert moved == read, (name, frame)

@@ -6,6 +6,7 @@ import torch
 
 from mjembodied.agents.encoders import build_encoder
 from mjembodied.agents.training.data import EpisodeSet
+from mjembodied.agents.checkpoint import weights_digest
 from mjembodied.agents.training.shards import build_shards, feature_path, load_shards
 
 SEEDS = [900, 901]  # validation-split houses
@@ -40,7 +41,8 @@ def test_load_shards_encodes_the_stored_frames(tmp_path):
     enc = build_encoder("eqa_cnn").eval()
     data = load_shards(paths, "eqa_cnn", enc.state_dict())
     first = EpisodeSet.load(paths[0])
-    assert feature_path(paths[0], "eqa_cnn").is_file()  # kept for the next run
+    tag = weights_digest(enc.state_dict())[:8]
+    assert feature_path(paths[0], "eqa_cnn", tag=tag).is_file()  # kept for the next run
     assert len(data) == 4 and data.feats["eqa_cnn"].shape[1] == 3200
     ep = data.episodes[2]  # first episode of the second house: rows shifted past the first house
     assert ep["start"] == sum(e["length"] for e in first.episodes)
@@ -55,3 +57,15 @@ def test_load_shards_encodes_the_stored_frames(tmp_path):
         a = data.feats["eqa_cnn"][full["start"] + full["length"] - cut["length"]:full["start"] + full["length"]]
         assert torch.equal(a, tail.feats["eqa_cnn"][cut["start"]:cut["start"] + cut["length"]])
         assert cut["question"] == full["question"] and cut["actions"] == full["actions"][-cut["length"]:]
+
+
+def test_other_encoder_weights_never_reuse_cached_features(tmp_path):
+    paths = _build(tmp_path, 1)[:1]
+    torch.manual_seed(0)
+    a = build_encoder("eqa_cnn").eval()
+    torch.manual_seed(1)
+    b = build_encoder("eqa_cnn").eval()
+    fa = load_shards(paths, "eqa_cnn", a.state_dict()).feats["eqa_cnn"]
+    fb = load_shards(paths, "eqa_cnn", b.state_dict()).feats["eqa_cnn"]  # a re-trained encoder
+    assert not torch.allclose(fa.float(), fb.float())
+    assert len(list(paths[0].parent.glob(f"{paths[0].stem}.eqa_cnn-*.feats"))) == 2

@@ -12,7 +12,7 @@ from mjembodied.agents.training import simdata
 from mjembodied.agents.training.answer_sl import train_answerer
 from mjembodied.agents.training.data import EpisodeSet, FeatureCache, encode_frame_file
 from mjembodied.agents.training.nav_bc import train_navigator
-from mjembodied.agents.training.pretrain import pretrain_encoder
+from mjembodied.agents.training.pretrain import class_weights, pretrain_encoder
 from mjembodied.agents.vocab import Vocab
 from mjembodied.houses import path as house_path
 
@@ -34,6 +34,13 @@ def test_pretraining_views_have_consistent_labels(folder):
     state, hist = pretrain_encoder("eqa_cnn", data, len(classes), epochs=1, batch=3, val=data,
                                    log=lambda *a: None)
     assert np.isfinite(hist[0]["seg_loss"]) and 0 <= hist[0]["val_seg_acc"] <= 1
+    assert 0 <= hist[0]["val_object_acc"] <= 1
+    # structure dominates the pixels: the loss weights the rarer object classes up
+    w = class_weights(data["seg"], len(classes))
+    counts = np.bincount(data["seg"][data["seg"] >= 0], minlength=len(classes))
+    wall, rare = classes.index("wall"), int(np.argmin(np.where(counts > 0, counts, counts.max() + 1)))
+    assert w[rare] > 3 * w[wall]
+    assert abs(float(w[rare] / w[wall]) - (counts[wall] / counts[rare]) ** 0.5) < 1e-3
     assert set(state) == set(agents.build("pacman", words=["<pad>", "<unk>"]).encoder.state_dict())
 
 
