@@ -172,7 +172,7 @@ class Pipeline:
         paths = self._build("oracle_episodes", "eqa", "train", f"dagger_{name}_{round_}_{digest}",
                             self.seeds("train", houses), [5, round_], spawns=EPISODES["eqa"]["spawns"],
                             per_house=EPISODES["eqa"]["per_house"], policy=model, beta=beta, prior=self.prior())
-        return self._load(paths, model.config["encoder"])
+        return self._load(paths, model.config.get("pretraining", model.config["encoder"]))
 
     # ---- training -------------------------------------------------------------------
     def train(self, name: str, out, epochs: int | None = None, dagger_rounds: int = 0,
@@ -199,16 +199,19 @@ class Pipeline:
         t0 = time.time()
         resume = out / f"{name}.resume.pt"
         if kind == "navigator":
-            history = train_navigator(model, train, val, epochs=epochs, seed=self.seed,
-                                      resume_path=resume, log=self.log)
+            phase = train_navigator(model, train, val, epochs=epochs, seed=self.seed,
+                                    resume_path=resume, log=self.log)
+            history = list(phase)
             for r in range(dagger_rounds):  # DAgger: aggregate the learner's own states
                 train = train.merged(self.dagger(model, name, r, dagger_houses, dagger_beta))
                 self.log(f"DAgger round {r + 1}: {len(train)} episodes")
-                history += train_navigator(model, train, val, epochs=max(epochs // 2, 1), seed=self.seed + r + 1,
-                                           resume_path=out / f"{name}.dagger{r}.resume.pt", log=self.log)
-            kept = max(history, key=lambda h: h.get("val_plan_acc", 0.0))  # the weights kept
+                phase = train_navigator(model, train, val, epochs=max(epochs // 2, 1), seed=self.seed + r + 1,
+                                        resume_path=out / f"{name}.dagger{r}.resume.pt", log=self.log)
+                history += [dict(h, dagger_round=r + 1) for h in phase]
+            # the weights kept: the best epoch of the last phase (each phase keeps its best)
+            kept = max(phase, key=lambda h: h.get("val_plan_acc", 0.0))
             val_metrics = {k: v for k, v in kept.items() if k.startswith("val_")}
-            val_metrics["epoch"] = kept["epoch"]
+            val_metrics.update(epoch=kept["epoch"], dagger_round=dagger_rounds)
         else:  # answerers also learn from target views on more training houses
             train = train.merged(self.views(task, "train", enc))
             history = train_answerer(model, train, val, epochs=epochs, seed=self.seed,
