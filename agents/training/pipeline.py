@@ -8,8 +8,9 @@ Houses come from the house store (``mjembodied.houses.path``). Layout of the dat
                                    named after its pre-training settings
     <task>_<split>-<digest>/       oracle episodes, one shard per house (:mod:`.shards`):
         <house>.pt                 its episodes; <house>.frames its uint8 224×224 RGB frames;
-        <house>.<kind>-<weights>[.last5].feats  frozen features of one encoder (all frames or
-                                   the last 5), named after the encoder's weights
+        <house>.<kind>-<weights>[.last5|.first+last5].feats  frozen features of one encoder
+                                   (all frames, the last 5, or the first and the last 5),
+                                   named after the encoder's weights
     views_<task>_<split>-<digest>/ target-view examples, likewise
     dagger_<model>_<round>_<weights digest>-<digest>/  DAgger episodes driven by that model
 
