@@ -85,6 +85,11 @@ class DistanceField:
                 d = fixed[0]
         return d
 
+    def nearest_reachable(self, xy) -> np.ndarray:
+        """World xy of the reachable cell nearest to the point ``xy`` (2,)."""
+        r, c = self.occupancy.to_cell(np.asarray(xy, dtype=float))
+        return self.occupancy.to_world(self._nearest_reachable()[:, r, c])
+
     def _nearest_reachable(self) -> np.ndarray:
         if not hasattr(self, "_near"):
             _, ind = ndimage.distance_transform_edt(~self.reachable, return_indices=True)

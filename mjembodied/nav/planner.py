@@ -4,7 +4,9 @@ The robot's discrete actions form a lattice: ``forward`` moves ``step`` metres a
 heading, ``left`` / ``right`` turn by ``turn`` radians. A* over (x, y, heading) with the
 geodesic distance field as heuristic finds the fewest actions that bring the robot's centre
 into the goal region; forward moves are checked against the occupancy map every half cell.
-Then the robot turns to face the target (to within half a turn step), as the EQA oracle does.
+A robot that has drifted into the safety margin around obstacles (no free space there, but no
+obstacle either: a learner under DAgger often does) first turns towards the nearest reachable
+cell and steps out (:func:`_escape`). Then the robot turns to face the target (to within half a turn step), as the EQA oracle does.
 """
 
 from __future__ import annotations
@@ -67,6 +69,11 @@ def plan_to_goal(field: DistanceField, start, lattice: Lattice = Lattice(), face
     """
     start = tuple(float(v) for v in start)
     occ = field.occupancy
+    rc = occ.to_cell(np.asarray(start[:2]))
+    if not occ.free[rc[0], rc[1]] and not occ.obstacles[rc[0], rc[1]]:
+        out_actions, out_poses, start = _escape(field, start, lattice)
+        rest = plan_to_goal(field, start, lattice, face, max_expansions)
+        return Plan(out_actions + rest.actions, out_poses + rest.poses)
     if not np.isfinite(float(field(start[:2]))):
         raise PlanningError(f"the goal is unreachable from ({start[0]:.2f}, {start[1]:.2f})")
     res, ox, oy = occ.resolution, float(occ.origin[0]), float(occ.origin[1])
@@ -158,6 +165,33 @@ def plan_to_goal(field: DistanceField, start, lattice: Lattice = Lattice(), face
     actions.append(STOP)
     poses.append(pose)
     return Plan(actions, poses)
+
+
+def _escape(field: DistanceField, start, lattice: Lattice, max_forward: int = 2):
+    """Actions, their start poses, and the pose reached: turn to face the reachable cell nearest
+    to ``start`` (which lies in the safety margin), then go forward until in free space,
+    never through an obstacle cell. Raises :class:`PlanningError` when that fails."""
+    occ = field.occupancy
+    actions, poses, pose = [], [], tuple(start)
+    for a in face_turns(pose, field.nearest_reachable(start[:2]), lattice):
+        actions.append(a)
+        poses.append(pose)
+        pose = lattice.apply(pose, a)
+    nsub = max(int(math.ceil(lattice.step / (occ.resolution / 2))), 1)
+    for _ in range(max_forward):
+        nxt = lattice.apply(pose, FORWARD)
+        path = [(pose[0] + (nxt[0] - pose[0]) * i / nsub, pose[1] + (nxt[1] - pose[1]) * i / nsub)
+                for i in range(1, nsub + 1)]
+        cells = occ.to_cell(np.asarray(path))
+        if occ.obstacles[cells[:, 0], cells[:, 1]].any():
+            break
+        actions.append(FORWARD)
+        poses.append(pose)
+        pose = nxt
+        r, c = cells[-1]
+        if occ.free[r, c]:
+            return actions, poses, pose
+    raise PlanningError(f"cannot step out of the obstacle margin at ({start[0]:.2f}, {start[1]:.2f})")
 
 
 def face_turns(pose, target_xy, lattice: Lattice = Lattice()) -> list[int]:

@@ -80,6 +80,38 @@ def test_oracle_plan_reaches_viewing_area_and_faces_target(world):
     assert d0 / 0.25 - 1 <= forwards <= d0 / 0.25 * 1.25 + 2
 
 
+def test_a_robot_drifted_into_the_obstacle_margin_steps_out_and_gets_a_plan(world):
+    """Poses just outside the free space (in the safety margin, as a learner under DAgger
+    reaches them) used to have no plan at all; the plan now steps out first, never through
+    an obstacle cell."""
+    from scipy import ndimage
+
+    w, _ = world
+    bed = w.house.object("bed_0")
+    occ, field = w.occupancy, w.field([bed])
+    margin = ndimage.binary_dilation(field.reachable, iterations=2) & ~occ.free & ~occ.obstacles
+    cells = np.argwhere(margin)
+    rng = np.random.default_rng(0)
+    ok, lat = 0, Lattice()
+    for r, c in cells[rng.choice(len(cells), 20, replace=False)]:
+        x, y = occ.to_world(np.array([r, c]))
+        start = (float(x), float(y), float(rng.uniform(-math.pi, math.pi)))
+        try:
+            plan = w.plan(start, [bed])
+        except Exception:
+            continue
+        ok += 1
+        assert plan.poses[0] == start and plan.actions[-1] == STOP
+        pose = start
+        for a in plan.actions[:-1]:
+            nxt = lat.apply(pose, a)
+            line = np.linspace(pose[:2], nxt[:2], 11)
+            assert not occ.obstacles[tuple(occ.to_cell(line).T)].any()
+            pose = nxt
+        assert field(np.array(pose[:2])) == 0.0
+    assert ok >= 16, f"only {ok} of 20 margin poses got a plan"
+
+
 @pytest.mark.parametrize("n", [0, 10, 30])
 def test_spawn_is_n_actions_back_along_the_oracle_path(world, n):
     w, _ = world
