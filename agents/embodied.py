@@ -2,7 +2,8 @@
 
 ``EmbodiedAgent(navigator, answerer)`` — ``initial_state(question)``, ``act(observation,
 state) -> (action, state)`` (action index in ``ACTIONS``; the first and the last
-``NUM_FRAMES`` frames are kept in the state), ``answer(state) -> label`` (QA answer, EVR category). ``agent(name)``
+``NUM_FRAMES`` frames are kept in the state), ``answer(state) -> label`` (QA answer, EVR
+category). ``agent(name)``
 builds one from shipped checkpoints: a navigator name → that navigator with the QA model;
 ``evr`` → PACMAN with the EVR model; ``qa`` → PACMAN + QA.
 """

@@ -53,4 +53,3 @@ def as_frames(frames, size: int = INPUT_SIZE) -> torch.Tensor:
         frames = F.interpolate(frames, size=(size, size), mode="bilinear", align_corners=False,
                                antialias=False)
     return frames.contiguous()
-

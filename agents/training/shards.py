@@ -75,8 +75,10 @@ def _last_rows(episodes, last: int | None, first: bool = False):
     for ep in episodes:
         every = list(range(ep["start"], ep["start"] + ep["length"]))
         keep = every if len(every) <= last + first else every[:1] * first + every[-last:]
-        out.append(dict(ep, start=len(rows), length=len(keep), actions=ep["actions"][-len(keep):],
-                        labels=ep.get("labels", ep["actions"])[-len(keep):]))
+        at = [r - ep["start"] for r in keep]  # positions in the episode: per-frame fields follow
+        labels = ep.get("labels", ep["actions"])
+        out.append(dict(ep, start=len(rows), length=len(keep), actions=[ep["actions"][i] for i in at],
+                        labels=[labels[i] for i in at]))
         rows += keep
     return rows, out
 

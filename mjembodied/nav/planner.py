@@ -6,7 +6,8 @@ geodesic distance field as heuristic finds the fewest actions that bring the rob
 into the goal region; forward moves are checked against the occupancy map every half cell.
 A robot that has drifted into the safety margin around obstacles (no free space there, but no
 obstacle either: a learner under DAgger often does) first turns towards the nearest reachable
-cell and steps out (:func:`_escape`). Then the robot turns to face the target (to within half a turn step), as the EQA oracle does.
+cell and steps out (:func:`_escape`). Then the robot turns to face the target (to within
+half a turn step), as the EQA oracle does.
 """
 
 from __future__ import annotations
