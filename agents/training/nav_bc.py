@@ -21,7 +21,10 @@ def planner_targets(actions: list[int], labels: list[int] | None = None):
 
     ``actions``: the executed action at each frame (segmenting the episode as the model
     executes it); ``labels``: the oracle's action at each frame (default: ``actions``) — the
-    planner targets, and the controller's (repeat iff the oracle says forward)."""
+    planner targets, and the controller's (repeat iff the oracle says forward). Where the
+    executed run went on forward against the oracle (DAgger, recovery noise) the planner also
+    gets a step at that frame with the oracle's action — the turn or stop it would have had
+    to choose once the controller handed back."""
     labels = actions if labels is None else labels
     steps, ctrl, t, prev = [], [], 0, START
     while t < len(actions):
@@ -31,10 +34,13 @@ def planner_targets(actions: list[int], labels: list[int] | None = None):
             run = 1
             while t + run < len(actions) and actions[t + run] == FORWARD and run < MAX_FORWARD:
                 run += 1
+            step = len(steps) - 1
             for j in range(1, run):
-                ctrl.append((t + j, len(steps) - 1, int(labels[t + j] == FORWARD)))
+                ctrl.append((t + j, step, int(labels[t + j] == FORWARD)))
+                if labels[t + j] != FORWARD:  # the controller should have handed back here:
+                    steps.append((t + j, FORWARD, labels[t + j]))  # what the planner should do
             if run < MAX_FORWARD and t + run < len(actions):
-                ctrl.append((t + run, len(steps) - 1, int(labels[t + run] == FORWARD)))
+                ctrl.append((t + run, step, int(labels[t + run] == FORWARD)))
             t += run
         else:
             t += 1

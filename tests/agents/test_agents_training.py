@@ -18,6 +18,13 @@ def test_planner_targets_follow_the_controller_semantics():
     assert ctrl == [(2, 1, 1), (3, 1, 1), (4, 1, 1), (5, 1, 1), (7, 2, 1), (8, 2, 0), (10, 4, 0)]
 
 
+
+def test_planner_targets_ask_the_planner_where_a_run_went_on_against_the_oracle():
+    # the learner drove 4 forwards; the oracle wanted to stop at frame 2, turn at frame 3
+    steps, ctrl = planner_targets([F_, F_, F_, F_, S_], labels=[F_, F_, S_, L_, S_])
+    assert steps == [(0, 4, F_), (2, F_, S_), (3, F_, L_), (4, F_, S_)]
+    assert ctrl == [(1, 0, 1), (2, 0, 0), (3, 0, 0), (4, 0, 0)]  # all about the run's step 0
+
 def _episodes(n=24, dim=3200):
     g = torch.Generator().manual_seed(0)
     feats, eps, start = [], [], 0
