@@ -3,7 +3,9 @@
 The oracle's per-frame actions are cut into planner steps and controller decisions exactly
 as the hierarchical model executes them (:func:`planner_targets`): a planner step at every
 turn / stop and at the start of each run of ≤ 5 forwards; a controller decision after every
-forward of a run but the 5th (repeat = 1, hand back = 0).
+forward of a run but the 5th (repeat = 1, hand back = 0). In DAgger / recovery episodes,
+where the executed run went on against the oracle, the planner also learns the oracle's
+action at that frame.
 """
 
 from __future__ import annotations
