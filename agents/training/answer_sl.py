@@ -7,6 +7,7 @@ import torch
 import torch.nn.functional as F
 
 from ..answerers import frame_rows
+from .data import feature_kind
 from .loop import fingerprint, permutation, train_epochs
 
 
@@ -24,7 +25,7 @@ def label_of(model, ep: dict) -> str:
 
 
 def _tensors(model, episodes, feats):
-    kind = model.config.get("pretraining", model.config["encoder"])
+    kind = feature_kind(model)
     first = getattr(model, "reads_first", False)
     rows = torch.tensor([episode_rows(ep, first) for ep in episodes])
     x = feats[kind][rows].float() if model.kind != "qa-question-only" else torch.zeros(len(episodes), 1, 1)

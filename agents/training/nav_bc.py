@@ -14,6 +14,7 @@ import torch
 import torch.nn.functional as F
 
 from ..navigators import FORWARD, MAX_FORWARD, START, STOP
+from .data import feature_kind
 from .loop import fingerprint, permutation, train_epochs
 
 
@@ -110,7 +111,7 @@ def train_navigator(model, train, val=None, epochs: int = 30, batch: int = 16, l
                     seed: int = 0, resume_path=None, log=print):
     """Behaviour-clone ``model`` (a :class:`~mjembodied.agents.Navigator` with a pre-trained,
     frozen encoder) on the :class:`EpisodeSet` ``train``; returns the history."""
-    kind = model.config.get("pretraining", model.config["encoder"])
+    kind = feature_kind(model)
     model.freeze_encoder()
     tr = _Batcher(model, train.episodes, train.feats[kind])
     weights = action_weights(tr)

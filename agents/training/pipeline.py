@@ -37,7 +37,7 @@ from ..checkpoint import save_checkpoint, state_digest
 from ..vocab import Vocab
 from . import simdata
 from .answer_sl import accuracy, train_answerer
-from .data import EpisodeSet
+from .data import EpisodeSet, feature_kind
 from .nav_bc import train_navigator
 from .pretrain import PRETRAIN_VERSION, pretrain_encoder
 from .shards import build_shards, load_shards
@@ -173,7 +173,7 @@ class Pipeline:
         paths = self._build("oracle_episodes", "eqa", "train", f"dagger_{name}_{round_}_{digest}",
                             self.seeds("train", houses), [5, round_], spawns=EPISODES["eqa"]["spawns"],
                             per_house=EPISODES["eqa"]["per_house"], policy=model, beta=beta, prior=self.prior())
-        return self._load(paths, model.config.get("pretraining", model.config["encoder"]))
+        return self._load(paths, feature_kind(model))
 
     # ---- training -------------------------------------------------------------------
     def train(self, name: str, out, epochs: int | None = None, dagger_rounds: int = 0,
