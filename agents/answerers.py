@@ -6,15 +6,17 @@
   map (spatio-temporal), not just over whole frames: a colour question must find one object.
 * ``evr`` — :class:`EVRModel`: the same attention pooling with a learned query instead of a
   question, an MLP over the object categories. It reads the episode's *first* frame too, then
-  the last 4: the EVR task defines the target as the object in the middle of the first view,
-  and from the last frames alone an object stacked on or under another (40 % of targets)
-  would be ambiguous.
+  the last 4, and the target's box in the first frame (the EVR task's ``target_box``
+  observation): the cells of the first frame's map under the box are marked, and the box's
+  shape goes to the MLP. Without the box an object stacked on or under another (40 % of
+  targets) would be ambiguous.
 * ``qa-question-only`` — :class:`QuestionOnlyModel`: question LSTM → MLP, the blind baseline.
 
-``logits(frames, question)`` takes the frames of ONE episode ``(T, 3, H, W)`` (or channel-last)
-— all of them, or a window kept by :func:`mjembodied.episode.window.keep_window` — and returns
-``(1, A)`` from the frames :func:`frame_rows` picks; training uses ``forward_features`` on
-cached per-frame features ``(B, 5, D)``.
+``logits(frames, question, box=None)`` takes the frames of ONE episode ``(T, 3, H, W)`` (or
+channel-last) — all of them, or a window kept by :func:`mjembodied.episode.window.keep_window`
+— and returns ``(1, A)`` from the frames :func:`frame_rows` picks (``box``: the target box of
+models with ``uses_box``, EVR); training uses ``forward_features`` on cached per-frame
+features ``(B, 5, D)``.
 """
 
 from __future__ import annotations
@@ -56,6 +58,7 @@ class _Pooled(EmbodiedModel):
         super().__init__(config)
         self.labels = Vocab(config["labels"])
         self.reads_first = bool(config.get("first_frame", False))
+        self.uses_box = bool(config.get("target_box", False))
         dim, heads = config.get("img_dim", 64), config.get("heads", 2)
         self.dim, self.heads = dim, heads
         channels, h, w = self.encoder.out_shape
@@ -71,18 +74,32 @@ class _Pooled(EmbodiedModel):
             self.gate = nn.Linear(q_dim, heads * dim)
         else:
             self.query_param = nn.Parameter(torch.randn(heads, dim) * 0.1)
-        self.head = nn.Sequential(nn.Linear(heads * dim + q_dim, 128), nn.ReLU(), nn.Dropout(config.get("dropout", 0.3)),
-                                  nn.Linear(128, len(self.labels)))
+        box_dim = 0
+        if self.uses_box:
+            self.box_cell = nn.Parameter(torch.randn(dim) * 0.1)  # added to the cells under the box
+            self.box_fc = nn.Linear(4, 16)  # the box's place and shape
+            box_dim = 16
+        self.head = nn.Sequential(nn.Linear(heads * dim + q_dim + box_dim, 128), nn.ReLU(),
+                                  nn.Dropout(config.get("dropout", 0.3)), nn.Linear(128, len(self.labels)))
 
     def forward_features(self, feats: torch.Tensor, tokens: torch.Tensor | None = None,
-                         mask: torch.Tensor | None = None, return_attention: bool = False):
+                         mask: torch.Tensor | None = None, return_attention: bool = False,
+                         box: torch.Tensor | None = None):
         """``feats`` ``(B, T, D)`` flat encoder features (``T`` ≤ 5), ``tokens`` ``(B, L)``
-        ids, ``mask`` ``(B, T)`` bool of valid frames → logits ``(B, A)`` (and the attention
+        ids, ``mask`` ``(B, T)`` bool of valid frames, ``box`` ``(B, 4)`` the target box in
+        frame 0 (models with ``uses_box``) → logits ``(B, A)`` (and the attention
         ``(B, heads, T, h·w)``)."""
         B, T, _ = feats.shape
         channels, h, w = self.encoder.out_shape
         cells = feats.view(B, T, channels, h * w).transpose(2, 3)  # (B, T, N, C)
         values = self.cell_fc(cells)
+        if self.uses_box:
+            if box is None:
+                raise ValueError(f"{self.name_for_errors()} needs the target box: the EVR task's "
+                                 "'target_box' observation (task.episode.info['target_box'])")
+            box = torch.as_tensor(box, dtype=values.dtype).reshape(B, 4)
+            mark = box_cover(box, h, w)[..., None] * self.box_cell  # (B, N, dim)
+            values = torch.cat([values[:, :1] + mark[:, None], values[:, 1:]], 1)
         keys = (values + self.pos + self.time[-T:, None]).reshape(B, T * h * w, self.dim)
         if self.uses_question:
             q = self.question(tokens)
@@ -97,12 +114,15 @@ class _Pooled(EmbodiedModel):
         pooled = self.dropout(pooled.reshape(B, -1))
         if q is not None:
             pooled = torch.cat([pooled * torch.sigmoid(self.gate(q)), q], 1)
+        if self.uses_box:
+            pooled = torch.cat([pooled, torch.relu(self.box_fc(box))], 1)
         logits = self.head(pooled)
         return (logits, att.view(B, self.heads, T, h * w)) if return_attention else logits
 
-    def logits(self, frames, question=None, return_features: str | None = None):
+    def logits(self, frames, question=None, return_features: str | None = None, box=None):
         """Frames of one episode (see :func:`frame_rows`) → ``(1, A)`` logits (and the named
-        layer's maps of each distinct frame read, in episode order)."""
+        layer's maps of each distinct frame read, in episode order); ``box``: the target box
+        (x0, y0, x1, y1) in the first frame, for models with ``uses_box``."""
         frames, slots = self.select(frames)
         if return_features:
             feats, maps = self.encode(frames, return_layer=return_features)
@@ -112,7 +132,7 @@ class _Pooled(EmbodiedModel):
         if self.uses_question and question is None:
             raise ValueError(f"{self.name_for_errors()} needs the question")
         tokens = self.question_tokens(question) if self.uses_question else None
-        out = self.forward_features(feats.unsqueeze(0), tokens)
+        out = self.forward_features(feats.unsqueeze(0), tokens, box=None if box is None else torch.as_tensor(box)[None])
         return (out, maps) if return_features else out
 
     def select(self, frames) -> tuple[torch.Tensor, list[int]]:
@@ -130,11 +150,23 @@ class _Pooled(EmbodiedModel):
         return picked, [used.index(r) for r in rows]
 
     @torch.no_grad()
-    def answer(self, frames, question=None) -> str:
+    def answer(self, frames, question=None, box=None) -> str:
         """The predicted answer / category name from an episode's frames (all of them, or a
         :func:`~mjembodied.episode.window.keep_window`)."""
         self.eval()
-        return self.labels.tokens[int(self.logits(frames, question).argmax(1).item())]
+        return self.labels.tokens[int(self.logits(frames, question, box=box).argmax(1).item())]
+
+
+def box_cover(box: torch.Tensor, h: int, w: int) -> torch.Tensor:
+    """``(B, h·w)``: how much of each cell of an ``h × w`` map the box ``(B, 4)`` = (x0, y0,
+    x1, y1) (image fractions) covers, relative to the smaller of the cell and the box — so a
+    box smaller than a cell still marks its cell fully."""
+    ys, xs = torch.arange(h, dtype=box.dtype) / h, torch.arange(w, dtype=box.dtype) / w
+    ox = (torch.minimum(box[:, 2:3], xs + 1 / w) - torch.maximum(box[:, 0:1], xs)).clamp(min=0)  # (B, w)
+    oy = (torch.minimum(box[:, 3:4], ys + 1 / h) - torch.maximum(box[:, 1:2], ys)).clamp(min=0)  # (B, h)
+    area = ((box[:, 2] - box[:, 0]) * (box[:, 3] - box[:, 1])).clamp(min=1e-6)
+    cover = oy[:, :, None] * ox[:, None, :] / torch.minimum(area, torch.tensor(1 / (h * w)))[:, None, None]
+    return cover.reshape(len(box), h * w).clamp(max=1.0)
 
 
 class QAModel(_Pooled):
@@ -158,15 +190,15 @@ class QuestionOnlyModel(EmbodiedModel):
         self.question = QuestionEncoder(len(self.words))
         self.head = nn.Sequential(nn.Linear(self.question.out_dim, 64), nn.ReLU(), nn.Linear(64, len(self.labels)))
 
-    def forward_features(self, feats, tokens, mask=None, return_attention=False):
+    def forward_features(self, feats, tokens, mask=None, return_attention=False, box=None):
         return self.head(self.question(tokens))
 
-    def logits(self, frames=None, question=None, return_features=None):
+    def logits(self, frames=None, question=None, return_features=None, box=None):
         if question is None:
             raise ValueError("qa-question-only needs the question")
         return self.head(self.question(self.question_tokens(question)))
 
     @torch.no_grad()
-    def answer(self, frames, question=None) -> str:
+    def answer(self, frames, question=None, box=None) -> str:
         self.eval()
         return self.labels.tokens[int(self.logits(None, question).argmax(1).item())]

@@ -23,6 +23,7 @@ class EmbodiedModel(nn.Module):
     """Base class: a visual encoder plus heads; subclasses define ``logits``."""
 
     kind = ""
+    uses_box = False  # answerers that read the EVR target box (``box=`` of logits / answer)
 
     def __init__(self, config: dict):
         super().__init__()

@@ -2,8 +2,8 @@
 
 ``EmbodiedAgent(navigator, answerer)`` — ``initial_state(question)``, ``act(observation,
 state) -> (action, state)`` (action index in ``ACTIONS``; the first and the last
-``NUM_FRAMES`` frames are kept in the state), ``answer(state) -> label`` (QA answer, EVR
-category). ``agent(name)``
+``NUM_FRAMES`` frames are kept in the state, and the EVR task's ``target_box`` from the
+first observation that has one), ``answer(state) -> label`` (QA answer, EVR category). ``agent(name)``
 builds one from shipped checkpoints: a navigator name → that navigator with the QA model;
 ``evr`` → PACMAN with the EVR model; ``qa`` → PACMAN + QA.
 """
@@ -30,13 +30,22 @@ class EmbodiedAgent:
         frame = frame_of(observation)
         action, nav = self.navigator.act(frame, state["nav"])
         frames = keep_window(state["frames"], as_frames(frame), NUM_FRAMES)
-        return action, dict(state, nav=nav, frames=frames)
+        state = dict(state, nav=nav, frames=frames)
+        if isinstance(observation, dict) and "target_box" in observation and "box" not in state:
+            state["box"] = observation["target_box"]
+        return action, state
 
     def answer(self, state: dict) -> str:
         if not state["frames"]:
             raise ValueError("answer() needs at least one observed frame; call act() first")
         import torch
-        return self.answerer.answer(torch.cat(state["frames"]), state["question"] or None)
+        box = {}
+        if getattr(self.answerer, "uses_box", False):
+            if "box" not in state:
+                raise ValueError("the EVR answerer needs the target box: pass the EVR task's observations "
+                                 "(with 'target_box') to act()")
+            box = {"box": state["box"]}
+        return self.answerer.answer(torch.cat(state["frames"]), state["question"] or None, **box)
 
     @property
     def actions(self) -> tuple[str, ...]:

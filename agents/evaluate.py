@@ -18,6 +18,18 @@ from .frames import as_frames
 from .navigators import STOP
 
 
+def box_of(answerer, episode) -> dict:
+    """``{"box": …}`` — the EVR target box of ``episode`` — for answerers that read it
+    (``uses_box``), else ``{}``: the keyword arguments to add to ``answer`` / ``logits``."""
+    if not getattr(answerer, "uses_box", False):
+        return {}
+    box = episode.info.get("target_box")
+    if box is None:
+        raise ValueError(f"{getattr(answerer, 'kind', 'this answerer')} reads the target box, but the "
+                         "episode has none: run it on the EVR task (mjembodied.load('evr', ...))")
+    return {"box": box}
+
+
 def run_episode(env, navigator=None, answerer=None, spawn_steps: int | None = None,
                 max_steps: int = 100) -> dict:
     """One episode of ``env`` (a ``mjembodied.load`` environment). ``navigator=None``: oracle
@@ -43,7 +55,8 @@ def run_episode(env, navigator=None, answerer=None, spawn_steps: int | None = No
         prediction = None
         if last and answerer is not None:
             prediction = answerer.answer(torch.cat([as_frames(f) for f in frames]),
-                                         question if answerer.uses_question else None)
+                                         question if answerer.uses_question else None,
+                                         **box_of(answerer, ep))
             if prediction in task.answers:
                 act["answer"] = task.answers.index(prediction)
         ts = env.step(act)

@@ -16,7 +16,7 @@ MODELS = {
     "nav-react": ("navigator", {"encoder": "eqa_cnn", "memory": "none"}),
     "vis-vgg": ("navigator", {"encoder": "vgg", "memory": "lstm"}),
     "qa": ("qa", {"encoder": "eqa_cnn"}),
-    "evr": ("evr", {"encoder": "eqa_cnn", "first_frame": True}),
+    "evr": ("evr", {"encoder": "eqa_cnn", "first_frame": True, "target_box": True}),
     "qa-question-only": ("qa-question-only", {"encoder": "eqa_cnn"}),
 }
 NAVIGATORS = tuple(n for n, (k, _) in MODELS.items() if k == "navigator")

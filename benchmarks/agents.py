@@ -77,9 +77,11 @@ class _Multi:
     def __init__(self, models):
         self.models = list(models)
         self.last = {}
+        self.uses_box = any(m.uses_box for _, m in self.models)
 
-    def answer(self, frames, question):
-        self.last = {name: m.answer(frames, question if m.uses_question else None) for name, m in self.models}
+    def answer(self, frames, question, box=None):
+        self.last = {name: m.answer(frames, question if m.uses_question else None,
+                                    **({"box": box} if m.uses_box else {})) for name, m in self.models}
         return self.last[self.models[0][0]] if self.models else None
 
 

@@ -31,22 +31,28 @@ def _tensors(model, episodes, feats):
     x = feats[kind][rows].float() if model.kind != "qa-question-only" else torch.zeros(len(episodes), 1, 1)
     y = torch.tensor([model.labels.index.get(label_of(model, ep), -100) for ep in episodes])
     tokens = model.words.encode_batch([ep["question"] for ep in episodes]) if model.words else None
-    return x, tokens, y
+    box = torch.tensor([ep["target_box"] for ep in episodes], dtype=torch.float32) if model.uses_box else None
+    return x, tokens, y, box
+
+
+def _rows(t, index):
+    return None if t is None else t[index]
 
 
 def predict(model, episodes, feats, batch: int = 256) -> torch.Tensor:
     """Predicted label ids ``(E,)`` for oracle episodes."""
-    x, tokens, _ = _tensors(model, episodes, feats)
+    x, tokens, _, box = _tensors(model, episodes, feats)
     out = []
     model.eval()
     with torch.no_grad():
         for i in range(0, len(x), batch):
-            out.append(model.forward_features(x[i:i + batch], None if tokens is None else tokens[i:i + batch]).argmax(1))
+            part = slice(i, i + batch)
+            out.append(model.forward_features(x[part], _rows(tokens, part), box=_rows(box, part)).argmax(1))
     return torch.cat(out) if out else torch.zeros(0, dtype=torch.long)
 
 
 def accuracy(model, episodes, feats) -> float:
-    _, _, y = _tensors(model, episodes, feats)
+    y = _tensors(model, episodes, feats)[2]
     return float((predict(model, episodes, feats) == y).float().mean()) if len(y) else float("nan")
 
 
@@ -54,10 +60,9 @@ def train_answerer(model, train, val=None, epochs: int = 40, batch: int = 64, lr
                    weight_decay: float = 1e-4, seed: int = 0, resume_path=None, log=print):
     """Train a QA / EVR / question-only model on :class:`EpisodeSet` ``train``."""
     model.freeze_encoder()
-    x, tokens, y = _tensors(model, train.episodes, train.feats)
+    x, tokens, y, box = _tensors(model, train.episodes, train.feats)
     keep = y != -100
-    x, y = x[keep], y[keep]
-    tokens = tokens[keep] if tokens is not None else None
+    x, y, tokens, box = x[keep], y[keep], _rows(tokens, keep), _rows(box, keep)
     params = [p for p in model.parameters() if p.requires_grad]
     opt = torch.optim.Adam(params, lr=lr, weight_decay=weight_decay)
 
@@ -65,7 +70,7 @@ def train_answerer(model, train, val=None, epochs: int = 40, batch: int = 64, lr
         order, tot, correct = permutation(len(y), seed, epoch), 0.0, 0
         for i in range(0, len(y), batch):
             idx = order[i:i + batch]
-            logits = model.forward_features(x[idx], None if tokens is None else tokens[idx])
+            logits = model.forward_features(x[idx], _rows(tokens, idx), box=_rows(box, idx))
             loss = F.cross_entropy(logits, y[idx])
             opt.zero_grad()
             loss.backward()

@@ -62,8 +62,9 @@ def outputs(models: dict, data: dict) -> dict:
         else:
             key = "evr" if m.kind == "evr" else "qa"
             qs = data[f"{key}_question"]
-            out[name] = np.concatenate([m.logits(f, str(q) if m.uses_question else None).numpy()
-                                        for f, q in zip(data[f"{key}_frames"], qs)])
+            boxes = data["evr_box"] if m.uses_box else [None] * len(qs)
+            out[name] = np.concatenate([m.logits(f, str(q) if m.uses_question else None, box=b).numpy()
+                                        for f, q, b in zip(data[f"{key}_frames"], qs, boxes)])
     return out
 
 
@@ -94,6 +95,7 @@ def make_fixed_set(path, per_house: int = 3) -> Path:
             "qa_answer": np.array([e["answer"] for e in eqa]),
             "evr_frames": _half(evr_last), "evr_question": np.array([""] * len(evr)),
             "evr_answer": np.array([e["category"] for e in evr]),
+            "evr_box": np.array([e["target_box"] for e in evr], np.float32),
             "nav_frames": _half(np.concatenate([frames[e["start"]:e["start"] + e["length"]] for e in nav_eps])),
             "nav_start": np.array(starts), "nav_len": np.array([e["length"] for e in nav_eps]),
             "nav_question": np.array([e["question"] for e in nav_eps]), "nav_prev": prev,

@@ -54,6 +54,9 @@ SPLIT_ID = {"train": 0, "val": 1}
 BASE_HOUSES = 40
 PRETRAIN_VAL_HOUSES, PRETRAIN_VAL_VIEWS = 12, 15
 TASK_OF = {"navigator": "eqa", "qa": "eqa", "qa-question-only": "eqa", "evr": "evr"}
+# What the simulator data of a task records changed: 2 = EVR episodes and views carry the
+# target's box in the first view (``target_box``).
+DATA_VERSION = {"eqa": 1, "evr": 2}
 
 
 class Pipeline:
@@ -135,7 +138,7 @@ class Pipeline:
 
     def _build(self, fn: str, task: str, split: str, name: str, seeds, stream, **kwargs) -> list[Path]:
         return build_shards(fn, task, seeds, self.dir / name, [self.seed, *stream, SPLIT_ID[split]],
-                            kwargs, workers=self.workers, desc=name)
+                            kwargs, workers=self.workers, desc=name, version=DATA_VERSION[task])
 
     def _load(self, paths, kind: str, last: int | None = None, first: bool = False) -> EpisodeSet:
         return load_shards(paths, kind, self.encoder(kind), workers=self.workers, last=last, first=first)

@@ -27,9 +27,10 @@ from ..checkpoint import weights_digest
 from .data import EpisodeSet, FeatureCache, concat, encode_frame_file
 
 
-def settings_digest(fn: str, task: str, stream, kwargs: dict) -> str:
+def settings_digest(fn: str, task: str, stream, kwargs: dict, version: int = 1) -> str:
     plain = {k: v for k, v in kwargs.items() if k not in ("prior", "policy")}
-    blob = json.dumps([fn, task, list(stream), plain], sort_keys=True, default=list)
+    blob = json.dumps([fn, task, list(stream), plain] + ([version] if version != 1 else []), sort_keys=True,
+                      default=list)
     return hashlib.sha256(blob.encode()).hexdigest()[:8]
 
 
@@ -116,15 +117,16 @@ def _run(worker, jobs, workers: int, desc: str) -> None:
 
 
 def build_shards(fn: str, task: str, seeds, folder, stream, kwargs: dict, workers: int = 1,
-                 desc: str = "") -> list[Path]:
+                 desc: str = "", version: int = 1) -> list[Path]:
     """Shard paths of ``simdata.<fn>(task, [house], cache, rng, **kwargs)`` for the house of
     every seed, generating the missing ones with ``workers`` processes (frames only: features
     are added by :func:`load_shards`). ``stream``: the seed prefix of each house's generator
     (the house seed is appended). The folder name gets a digest of ``stream`` and the plain
     ``kwargs`` (not ``prior`` / ``policy``: the caller names those), so shards made with other
-    settings are never mixed in."""
+    settings are never mixed in; ``version`` (in the digest) marks a change of what
+    ``simdata.<fn>`` records."""
     folder = Path(folder)
-    folder = folder.with_name(f"{folder.name}-{settings_digest(fn, task, stream, kwargs)}")
+    folder = folder.with_name(f"{folder.name}-{settings_digest(fn, task, stream, kwargs, version)}")
     folder.mkdir(parents=True, exist_ok=True)
     paths = [shard_path(folder, s) for s in seeds]
     jobs = [{"fn": fn, "task": task, "seed": int(s), "out": str(p), "kwargs": kwargs, "stream": [*stream, int(s)]}

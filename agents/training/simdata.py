@@ -21,6 +21,7 @@ from tqdm import tqdm
 # Disjoint seed ranges (first seed, count available).
 SEED_RANGES = {"train": (1000, 9000), "val": (900, 100), "test": (10000, 100000)}
 VIEW_SIZE = 224
+VIEW_FOVY = 60.0  # the houses' free-camera fovy, the robot camera's
 TARGET_SIZE = 56
 STRUCTURE = ("floor", "wall", "ceiling", "other")
 
@@ -186,7 +187,8 @@ def oracle_episodes(task: str, folders, cache, rng: np.random.Generator, spawns=
     Each episode dict: ``start``/``length`` (feature rows of the frame before each action),
     ``actions`` (executed action ids, last = stop), ``labels`` (oracle action per frame),
     ``question``, ``answer``, ``question_type``, ``category`` (the target's), ``target``,
-    ``house``, ``spawn_steps``, ``d_0``/``d_T`` (geodesic m)."""
+    ``house``, ``spawn_steps``, ``d_0``/``d_T`` (geodesic m); EVR adds ``target_box`` (the
+    target's box in the first view, the task's observation)."""
     episodes, failures = [], 0
     for folder in tqdm(list(folders), desc=f"{task} episodes", unit="house", leave=False):
         try:
@@ -255,10 +257,13 @@ def _rollout(env, spawn: int, rng, noise: float, policy, max_steps: int, beta: f
             break
     actions[-1] = STOP
     target = ep.targets[0]
-    return {"frames": frames, "actions": actions, "labels": labels, "question": ep.question or "",
-            "answer": ep.answer, "question_type": ep.question_type or task.name,
-            "category": target.category, "target": target.id, "spawn_steps": spawn,
-            "d_0": d0, "d_T": task.distance(ts.observation["pose"])}
+    out = {"frames": frames, "actions": actions, "labels": labels, "question": ep.question or "",
+           "answer": ep.answer, "question_type": ep.question_type or task.name,
+           "category": target.category, "target": target.id, "spawn_steps": spawn,
+           "d_0": d0, "d_T": task.distance(ts.observation["pose"])}
+    if "target_box" in ep.info:  # EVR: the target's box in the first view
+        out["target_box"] = [float(v) for v in ep.info["target_box"]]
+    return out
 
 
 def _close(pose, planned, tol_xy: float = 0.08, tol_yaw: float = math.radians(8)) -> bool:
@@ -273,8 +278,11 @@ def target_views(task: str, folders, cache, rng: np.random.Generator, per_house:
     5 egocentric frames like the end of an oracle episode — two forward steps towards a free
     spot 0.5–1.5 m from the target with line of sight to it, still turned by up to ±30°, then
     facing it — rendered by MuJoCo with a camera like the robot's (1.0 m, fovy 60).
-    Episode dicts as :func:`oracle_episodes` (``actions`` all stop, no navigation)."""
+    Episode dicts as :func:`oracle_episodes` (``actions`` all stop, no navigation), with
+    ``target_box``: the target's box in the last view (:func:`~mjembodied.env.tasks.evr.view_box`),
+    which stands in for EVR's first view."""
     from mjembodied.env.house import HouseInfo
+    from mjembodied.env.tasks.evr import view_box
     from mjembodied.env.questions import Vocabulary, balanced_questions
     from mjembodied.render import Renderer
 
@@ -311,7 +319,9 @@ def target_views(task: str, folders, cache, rng: np.random.Generator, per_house:
                             "question_type": q.type if q else task, "category": obj.category,
                             "target": obj.id, "house": Path(folder).name, "spawn_steps": 0,
                             "d_0": 0.0, "d_T": 0.0, "source": "target_views",
-                            "poses": [list(v) for v in views]})
+                            "poses": [list(v) for v in views],
+                            "target_box": view_box(views[-1], obj.bbox_min, obj.bbox_max, (VIEW_SIZE, VIEW_SIZE),
+                                                   1.0, VIEW_FOVY, camera_forward=0.0).tolist()})
     return out
 
 

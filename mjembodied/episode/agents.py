@@ -117,7 +117,9 @@ class ModelAgent:
         if self.answerer is None:
             return None
         frames = np.stack([o["rgb"] for o in observations])  # the answerer picks its frames
-        return self.answerer.answer(frames, getattr(self._task.episode, "question", None))
+        from ..agents.evaluate import box_of
+        return self.answerer.answer(frames, getattr(self._task.episode, "question", None),
+                                    **box_of(self.answerer, self._task.episode))
 
 
 BUILTIN = {"oracle": OracleAgent, "random": RandomAgent}

@@ -12,6 +12,13 @@ LABELS = ["red", "blue", "green", "kitchen"]
 ALL = agents.available()
 
 
+BOX = [0.4, 0.3, 0.6, 0.7]
+
+
+def _box(model):
+    return {"box": BOX} if model.uses_box else {}
+
+
 def _build(name):
     torch.manual_seed(0)
     return agents.build(name, words=WORDS, labels=LABELS if name not in agents.NAVIGATORS else None)
@@ -21,7 +28,7 @@ def _build(name):
 def test_logits_shape_and_gradient_to_frames(name):
     model = _build(name).eval()
     frames = torch.rand(5, 224, 224, 3, requires_grad=True)  # channel-last, as the proxy renders
-    logits = model.logits(frames, "what color is the sofa")
+    logits = model.logits(frames, "what color is the sofa", **_box(model))
     expected = (5, 4) if name in agents.NAVIGATORS else (1, len(LABELS))
     assert logits.shape == expected
     loss = torch.nn.functional.cross_entropy(logits, torch.zeros(logits.shape[0], dtype=torch.long))
@@ -40,7 +47,7 @@ def test_named_layer_features_are_in_the_logits_graph(name):
     frames = torch.rand(3, 3, 224, 224)
     maps = model.features(frames, layer=layer)
     assert maps.ndim == 4 and maps.shape[0] == 3
-    logits, maps2 = model.logits(frames, "what color is the sofa", return_features=layer)
+    logits, maps2 = model.logits(frames, "what color is the sofa", return_features=layer, **_box(model))
     assert torch.allclose(maps, maps2)
     grad = torch.autograd.grad(logits[..., 0].sum(), maps2)[0]  # what Grad-CAM needs
     assert grad.shape == maps2.shape and grad.abs().sum() > 0
@@ -124,10 +131,28 @@ def test_answerers_read_their_frames_of_a_whole_episode():
     for name, first in (("qa", False), ("evr", True)):
         model = _build(name).eval()
         with torch.no_grad():
-            base = model.logits(episode, "what color is the sofa")
-            assert torch.equal(base, model.logits(episode[[0, 4, 5, 6, 7, 8]], "what color is the sofa"))
+            base = model.logits(episode, "what color is the sofa", **_box(model))
+            assert torch.equal(base, model.logits(episode[[0, 4, 5, 6, 7, 8]], "what color is the sofa", **_box(model)))
             for frame, read in ((0, first), (2, False), (8, True)):
                 changed = episode.clone()
                 changed[frame] = 1 - changed[frame]
-                moved = not torch.allclose(base, model.logits(changed, "what color is the sofa"))
+                moved = not torch.allclose(base, model.logits(changed, "what color is the sofa", **_box(model)))
                 assert moved == read, (name, frame)
+
+
+def test_evr_reads_the_target_box():
+    """EVR needs the target box; a different box gives different logits; the box marks the
+    cells of the first frame's map that it covers (a box smaller than a cell marks it fully)."""
+    from mjembodied.agents.answerers import box_cover
+
+    model = _build("evr").eval()
+    frames = torch.rand(6, 3, 224, 224, generator=torch.Generator().manual_seed(1))
+    with pytest.raises(ValueError, match="target box"):
+        model.logits(frames)
+    with torch.no_grad():
+        a = model.logits(frames, box=BOX)
+        b = model.logits(frames, box=[0.0, 0.0, 0.2, 0.2])
+    assert not torch.allclose(a, b)
+    cover = box_cover(torch.tensor([[0.0, 0.0, 0.5, 0.5], [0.51, 0.51, 0.52, 0.52]]), 10, 10).view(2, 10, 10)
+    assert torch.allclose(cover[0, :5, :5], torch.ones(5, 5)) and cover[0, 5:].sum() == 0 and cover[0, :, 5:].sum() == 0
+    assert cover[1, 5, 5] == pytest.approx(1.0) and cover[1].sum() == pytest.approx(1.0)

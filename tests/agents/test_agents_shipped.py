@@ -24,7 +24,8 @@ def test_shipped_checkpoint_loads_small_and_differentiable(name):
     assert model.metrics["train_episodes"] > 0
     frames = torch.rand(5, 224, 224, 3, requires_grad=True)
     question = "what color is the sofa?"
-    out = model.logits(frames, question if getattr(model, "uses_question", True) else None)
+    box = {"box": [0.4, 0.3, 0.6, 0.7]} if model.uses_box else {}
+    out = model.logits(frames, question if getattr(model, "uses_question", True) else None, **box)
     out.sum().backward()
     if name != "qa-question-only":
         assert frames.grad.abs().sum() > 0

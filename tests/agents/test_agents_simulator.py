@@ -125,5 +125,10 @@ def test_target_views_look_at_the_target(folder):
             seg = r.render(data, cam, mode="segmentation")
             seg = seg[..., 0] if seg.ndim == 3 else seg
             ids = {mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, g) for g in house.object(ep["target"]).geoms}
-            assert np.isin(seg, list(ids)).mean() > 0.01, ep["target"]
+            on = np.isin(seg, list(ids))
+            assert on.mean() > 0.01, ep["target"]
+            ys, xs = np.nonzero(on)  # the recorded target box holds the target's pixels
+            x0, y0, x1, y1 = ep["target_box"]
+            assert x0 - 0.01 <= xs.min() / 224 and (xs.max() + 1) / 224 <= x1 + 0.01
+            assert y0 - 0.01 <= ys.min() / 224 and (ys.max() + 1) / 224 <= y1 + 0.01
     assert np.concatenate(keep.frames).shape[1:] == (224, 224, 3)

@@ -139,3 +139,28 @@ def test_step_limit_is_truncation_with_discount_one():
         assert steps[-1].discount == 1.0 and steps[-1].reward == 0.0
     finally:
         env.close()
+
+
+def test_evr_target_box_holds_the_target_in_the_first_view():
+    """``target_box`` is the target's amodal box in the first view: every pixel where the
+    segmentation render shows the target lies inside it, and it is constant through the
+    episode."""
+    import mujoco
+
+    env = load("evr", seed=2, spawn_steps=4, house=str(HOUSE), image_size=64, segmentation=True)
+    m = env.physics.model.ptr
+    for _ in range(3):
+        ts = env.reset()
+        box = ts.observation["target_box"]
+        assert box.shape == (4,) and box.dtype == np.float32
+        assert 0 <= box[0] < box[2] <= 1 and 0 <= box[1] < box[3] <= 1
+        obj = env.task.episode.targets[0]
+        ids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, g) for g in obj.geoms]
+        ys, xs = np.nonzero(np.isin(ts.observation["segmentation"], ids))
+        assert len(xs) > 0  # the target is partly visible
+        px = 1.5 / 64  # pixel rounding
+        assert box[0] - px <= xs.min() / 64 and (xs.max() + 1) / 64 <= box[2] + px
+        assert box[1] - px <= ys.min() / 64 and (ys.max() + 1) / 64 <= box[3] + px
+        ts = env.step({"move": 1, "answer": 0})
+        np.testing.assert_array_equal(ts.observation["target_box"], box)
+    env.close()

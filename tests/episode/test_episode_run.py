@@ -6,6 +6,7 @@ import json
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from mjembodied.cli import main as cli_main
@@ -125,17 +126,39 @@ def test_episode_cli_gif_frames_and_bad_input(tmp_path, capsys):
     assert "lower spawn_steps" in capsys.readouterr().out
 
 
-def test_trained_agent_interface_plugs_in():
-    """A navigator + QA model from mjembodied.agents (untrained here) drive the runner."""
+@pytest.mark.parametrize("task", ["eqa", "evr"])
+def test_trained_agent_interface_plugs_in(task):
+    """A navigator + QA / EVR model from mjembodied.agents (untrained here) drive the runner;
+    EVR's answerer gets the task's target box."""
     agents = pytest.importorskip("mjembodied.agents")
     from mjembodied.episode.agents import ModelAgent
-    env = load("eqa", house=HOUSE, seed=1, spawn_steps=4, image_size=224, max_steps=6)
+    env = load(task, house=HOUSE, seed=1, spawn_steps=4, image_size=224, max_steps=6)
     try:
-        words, labels = env.task.vocabulary.words, env.task.answers
+        words = env.task.vocabulary.words if task == "eqa" else ["<pad>", "<unk>"]
+        labels = env.task.answers
         agent = ModelAgent("nav-react", navigator_model=agents.build("nav-react", words=words),
-                           answerer_model=agents.build("qa", words=words, labels=labels))
+                           answerer_model=agents.build("qa" if task == "eqa" else "evr", words=words, labels=labels))
         r = run_episode(env, agent).record
     finally:
         env.close()
     assert 1 <= r["steps"] <= 6 and r["prediction"] in labels
     assert all(t["action"] in ("forward", "left", "right", "stop") for t in r["trajectory"][:-1])
+
+
+def test_embodied_agent_keeps_the_evr_target_box():
+    agents = pytest.importorskip("mjembodied.agents")
+    env = load("evr", house=HOUSE, seed=1, spawn_steps=4, image_size=224, max_steps=6)
+    try:
+        labels = env.task.answers
+        words = ["<pad>", "<unk>"]
+        agent = agents.EmbodiedAgent(agents.build("nav-react", words=words), agents.build("evr", words=words, labels=labels))
+        ts = env.reset()
+        state = agent.initial_state()
+        _, blind = agent.act(ts.observation["rgb"], state)  # a bare frame: no box
+        with pytest.raises(ValueError, match="target box"):
+            agent.answer(blind)
+        _, state = agent.act(ts.observation, state)
+        np.testing.assert_array_equal(state["box"], ts.observation["target_box"])
+        assert agent.answer(state) in labels
+    finally:
+        env.close()

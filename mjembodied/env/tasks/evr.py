@@ -6,9 +6,13 @@ from it along the oracle path, turned to face it, at a pose from which the targe
 from the camera to points spread over the target's boxes hit the target first (the
 achieved fraction is in ``task.episode.info["visible_fraction"]``; when no candidate pose
 in ``tries`` lands in the range, the one closest to its middle is used). The target is the
-object in the middle of the first view.
+object in the middle of the first view, marked by its box there — as Embodied Amodal
+Recognition marks it: a column of the view may hold a cup *and* the table under it.
 
-- Observations: ``rgb``, ``pose`` (+ ``depth`` / ``segmentation``).
+- Observations: ``rgb``, ``pose`` (+ ``depth`` / ``segmentation``), ``target_box`` float32
+  (4,) = (x0, y0, x1, y1): the target's amodal box (its 3-D bounding box, occluded parts
+  included, projected) in the first view, as fractions of the image width / height, clipped
+  to [0, 1]; constant through the episode (also ``task.episode.info["target_box"]``).
 - Actions: ``move`` (+ ``stop`` in continuous mode) and ``answer`` — an index into
   ``task.answers`` (= ``task.categories``), read on the step that stops.
 - Reward: 1.0 on the last step if the category is right, else 0.0. Discount: 0 when the
@@ -21,6 +25,7 @@ import math
 
 import mujoco
 import numpy as np
+from dm_control.composer.observation import observable
 
 from ...nav.world import SpawnError
 from ..questions import Vocabulary
@@ -37,6 +42,9 @@ class EVRTask(HouseTask):
         self.answers = list(self.categories)
         self.visible_range = tuple(float(v) for v in visible_range)
         self.tries = int(tries)
+        self._task_obs["target_box"] = observable.Generic(
+            lambda p: np.asarray(self.episode.info["target_box"] if self.episode else np.zeros(4), np.float32))
+        self._task_obs["target_box"].enabled = True
 
     def visible_fraction(self, physics, pose, obj, n: int = 4) -> float:
         """Fraction of rays from the camera at ``pose`` to points of ``obj`` that hit it first
@@ -91,9 +99,11 @@ class EVRTask(HouseTask):
             yaw = math.atan2(c[1] - pose[1], c[0] - pose[0])
             pose = (pose[0], pose[1], yaw)
             frac = self.visible_fraction(physics, pose, obj)
+            box = view_box(pose, obj.bbox_min, obj.bbox_max, self.image_size,
+                           self.robot_config.camera_height, self.robot_config.camera_fovy)
             ep = Episode(targets=[obj], target_rooms=[obj.room], answer=obj.category,
                          spawn_pose=pose, oracle_actions=None,
-                         info={"target": obj.id, "visible_fraction": frac})
+                         info={"target": obj.id, "visible_fraction": frac, "target_box": box.tolist()})
             if lo <= frac <= hi:
                 best = ep
                 break
@@ -112,3 +122,24 @@ class EVRTask(HouseTask):
 def _actions(plan):
     from ..controller import ACTIONS
     return [ACTIONS[a] for a in plan.actions]
+
+
+def view_box(pose, lo, hi, image_size, camera_height: float, fovy: float,
+             camera_forward: float = 0.065) -> np.ndarray:
+    """Amodal box (x0, y0, x1, y1), fractions of the image width / height clipped to [0, 1],
+    of the axis-aligned 3-D box ``lo``–``hi`` seen from the robot camera at ``pose`` = (x, y,
+    yaw) (level, ``camera_forward`` m ahead of the base, ``camera_height`` m up, vertical
+    field of view ``fovy`` degrees, image ``(H, W)``). Corners behind or at the camera
+    plane count as seen at 5 cm depth."""
+    x, y, yaw = (float(v) for v in pose)
+    h, w = image_size
+    fwd = np.array([math.cos(yaw), math.sin(yaw)])
+    cam = np.array([x, y]) + camera_forward * fwd
+    right = np.array([fwd[1], -fwd[0]])
+    corners = np.array([[a, b, c] for a in (lo[0], hi[0]) for b in (lo[1], hi[1]) for c in (lo[2], hi[2])], float)
+    rel = corners[:, :2] - cam
+    depth = np.maximum(rel @ fwd, 0.05)
+    focal = (h / 2) / math.tan(math.radians(fovy) / 2)
+    u = (w / 2 + focal * (rel @ right) / depth) / w
+    v = (h / 2 - focal * (corners[:, 2] - camera_height) / depth) / h
+    return np.clip(np.array([u.min(), v.min(), u.max(), v.max()]), 0.0, 1.0).astype(np.float32)
