@@ -5,7 +5,9 @@
 ``qa-question-only``). Every model takes frames as float ``(N, 3, H, W)`` (or ``(N, H, W, 3)``)
 tensors in [0, 1] and offers ``logits(frames, ...)`` (differentiable, for attacks),
 ``features(frames, layer=NAME)`` and ``layer_names``; navigators ``initial_state(question)``
-and ``act(observation, state) -> (action, state)``; QA / EVR ``answer(frames, question)``.
+and ``act(observation, state) -> (action, state)``; QA ``answer(frames, question)``, EVR
+``answer(frames, box=target_box)`` (the EVR task's ``target_box`` observation; models with
+``uses_box`` take ``box=`` in ``logits`` too).
 """
 
 from .checkpoint import CheckpointError, load_checkpoint, read_checkpoint, save_checkpoint
