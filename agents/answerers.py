@@ -97,7 +97,10 @@ class _Pooled(EmbodiedModel):
             if box is None:
                 raise ValueError(f"{self.name_for_errors()} needs the target box: the EVR task's "
                                  "'target_box' observation (task.episode.info['target_box'])")
-            box = torch.as_tensor(box, dtype=values.dtype).reshape(B, 4)
+            box = torch.as_tensor(box, dtype=values.dtype)
+            if box.numel() != B * 4:
+                raise ValueError(f"target box must be (x0, y0, x1, y1) per episode, got shape {tuple(box.shape)}")
+            box = box.reshape(B, 4)
             mark = box_cover(box, h, w)[..., None] * self.box_cell  # (B, N, dim)
             values = torch.cat([values[:, :1] + mark[:, None], values[:, 1:]], 1)
         keys = (values + self.pos + self.time[-T:, None]).reshape(B, T * h * w, self.dim)

@@ -149,6 +149,8 @@ def test_evr_reads_the_target_box():
     frames = torch.rand(6, 3, 224, 224, generator=torch.Generator().manual_seed(1))
     with pytest.raises(ValueError, match="target box"):
         model.logits(frames)
+    with pytest.raises(ValueError, match="x0, y0, x1, y1"):
+        model.logits(frames, box=[0.1, 0.2])
     with torch.no_grad():
         a = model.logits(frames, box=BOX)
         b = model.logits(frames, box=[0.0, 0.0, 0.2, 0.2])
