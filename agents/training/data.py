@@ -52,10 +52,10 @@ class EpisodeSet:
         return cls(dict(blob["feats"]), json.loads(blob["episodes"]))
 
 
-
 def feature_kind(model) -> str:
     """The cached features ``model`` trains on: those of its pre-trained encoder."""
     return model.config.get("pretraining", model.config["encoder"])
+
 
 def concat(sets) -> EpisodeSet:
     """One :class:`EpisodeSet` of ``sets``' episodes over their concatenated features (the
