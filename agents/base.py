@@ -6,7 +6,9 @@
 * ``features(frames, layer=NAME)`` — the named encoder layer's feature maps ``(N, C, h, w)``,
   in the same graph as ``logits`` when called via ``logits(..., return_features=NAME)``.
 * ``layer_names`` — the layers ``features`` accepts.
-* ``config`` — JSON-able dict that rebuilds the model (stored in checkpoints).
+* ``config`` — JSON-able dict that rebuilds the model (stored in checkpoints). ``tune``:
+  the encoder layer from which on the blocks train with the model (the rest stays frozen);
+  training then caches the maps of the layer before it (:attr:`cached_layer`).
 """
 
 from __future__ import annotations
@@ -14,7 +16,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from .encoders import build_encoder, feature_dim
+from .encoders import build_encoder, cached_kind, feature_dim
 from .frames import as_frames
 from .vocab import Vocab
 
@@ -31,6 +33,11 @@ class EmbodiedModel(nn.Module):
         self.encoder = build_encoder(config.get("encoder", "eqa_cnn"))
         self.feat_dim = feature_dim(config.get("encoder", "eqa_cnn"))
         self.words = Vocab(config["words"]) if config.get("words") else None
+        self.tune = config.get("tune")
+        self.cached_layer = None
+        if self.tune:
+            self.cached_layer = cached_kind(config.get("encoder", "eqa_cnn"), self.tune).split("@")[1]
+            self._cached_shape = self.encoder.layer_shape(self.cached_layer)
 
     @property
     def layer_names(self) -> tuple[str, ...]:
@@ -51,6 +58,15 @@ class EmbodiedModel(nn.Module):
             if name == return_layer:
                 maps = x
         return x.flatten(1), maps
+
+    def from_cache(self, feats: torch.Tensor) -> torch.Tensor:
+        """Cached flat features ``(..., D)`` of :attr:`cached_layer` → flat features of the
+        encoder's last map (through the fine-tuned blocks); unchanged without ``tune``."""
+        if not self.tune:
+            return feats
+        lead = feats.shape[:-1]
+        maps = self.encoder.run_from(feats.reshape(-1, *self._cached_shape), self.tune)
+        return maps.reshape(*lead, -1)
 
     def features(self, frames, layer: str) -> torch.Tensor:
         """``(N, C, h, w)`` feature maps of encoder layer ``layer`` for ``frames``."""
@@ -74,11 +90,17 @@ class EmbodiedModel(nn.Module):
         return self.config.get("name", type(self).__name__)
 
     def freeze_encoder(self) -> None:
-        """Fix the pre-trained encoder (eval-mode BatchNorm, no gradients to its weights);
-        gradients still flow through it to the input frames."""
+        """Fix the pre-trained encoder (eval-mode BatchNorm, no gradients to its weights) but
+        for the blocks from ``tune`` on (their BatchNorm statistics stay fixed too); gradients
+        still flow through it to the input frames."""
         self.encoder.eval()
         for p in self.encoder.parameters():
             p.requires_grad_(False)
+        if self.tune:
+            names = self.encoder.layer_names
+            for name in names[names.index(self.tune):]:
+                for p in getattr(self.encoder, name).parameters():
+                    p.requires_grad_(True)
 
     def train(self, mode: bool = True):
         super().train(mode)

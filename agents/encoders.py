@@ -36,6 +36,18 @@ class _Encoder(nn.Module):
             frames = getattr(self, name)(frames)
         return frames
 
+    def run_from(self, maps: torch.Tensor, layer: str) -> torch.Tensor:
+        """The blocks from ``layer`` on, applied to the maps the block before it output."""
+        names = self.layer_names[self.layer_names.index(layer):]
+        for name in names:
+            maps = getattr(self, name)(maps)
+        return maps
+
+    def layer_shape(self, layer: str) -> tuple[int, int, int]:
+        """``(C, h, w)`` of ``layer``'s output for a 224×224 input."""
+        with torch.no_grad():
+            return tuple(self.feature_maps(torch.zeros(1, 3, 224, 224), [layer])[layer].shape[1:])
+
     def feature_maps(self, frames: torch.Tensor, layers) -> dict[str, torch.Tensor]:
         """Run the encoder and return ``{name: (N, C, h, w)}`` for each requested layer."""
         unknown = [n for n in layers if n not in self.layer_names]
@@ -82,6 +94,24 @@ class VGGEncoder(_Encoder):
 
 
 ENCODERS = {"eqa_cnn": EQACNN, "vgg": VGGEncoder}
+
+
+def split_feature_kind(kind: str) -> tuple[str, str | None]:
+    """A cached-feature kind ``ENCODER[@LAYER]`` → (encoder kind, layer or None): features of
+    ``LAYER``'s maps instead of the encoder's last (models that fine-tune the blocks after it)."""
+    enc, _, layer = kind.partition("@")
+    return enc, layer or None
+
+
+def cached_kind(kind: str, tune: str | None) -> str:
+    """The cached-feature kind of a model on encoder ``kind`` that fine-tunes the blocks from
+    ``tune`` on: the maps of the block before ``tune`` (``kind@LAYER``), or ``kind``."""
+    if not tune:
+        return kind
+    names = ENCODERS[kind.split("/")[0]].layer_names
+    if tune not in names[1:]:
+        raise ValueError(f"cannot fine-tune from layer {tune!r}; choose one of {list(names[1:])}")
+    return f"{kind}@{names[names.index(tune) - 1]}"
 
 
 def build_encoder(kind: str) -> _Encoder:

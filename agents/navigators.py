@@ -68,6 +68,8 @@ class Navigator(EmbodiedModel):
         self.memory = config.get("memory", "lstm")
         if self.memory not in ("lstm", "gru", "none"):
             raise ValueError(f"navigator memory must be lstm, gru or none, got {self.memory!r}")
+        if self.tune:
+            raise ValueError("navigators train over the frozen encoder's last map: remove 'tune' from the config")
         img, hid = config.get("img_dim", 128), config.get("hidden", 256)
         self.img_fc = nn.Sequential(nn.Linear(self.feat_dim, img), nn.ReLU(), nn.Dropout(config.get("dropout", 0.1)))
         self.question = QuestionEncoder(len(self.words))

@@ -47,7 +47,7 @@ def predict(model, episodes, feats, batch: int = 256) -> torch.Tensor:
     with torch.no_grad():
         for i in range(0, len(x), batch):
             part = slice(i, i + batch)
-            out.append(model.forward_features(x[part], _rows(tokens, part), box=_rows(box, part)).argmax(1))
+            out.append(model.forward_features(model.from_cache(x[part]), _rows(tokens, part), box=_rows(box, part)).argmax(1))
     return torch.cat(out) if out else torch.zeros(0, dtype=torch.long)
 
 
@@ -58,7 +58,8 @@ def accuracy(model, episodes, feats) -> float:
 
 def train_answerer(model, train, val=None, epochs: int = 40, batch: int = 64, lr: float = 1e-3,
                    weight_decay: float = 1e-4, seed: int = 0, resume_path=None, log=print):
-    """Train a QA / EVR / question-only model on :class:`EpisodeSet` ``train``."""
+    """Train a QA / EVR / question-only model on :class:`EpisodeSet` ``train`` (with its
+    ``tune`` blocks of the encoder, if any, over their cached input maps)."""
     model.freeze_encoder()
     x, tokens, y, box = _tensors(model, train.episodes, train.feats)
     keep = y != -100
@@ -70,7 +71,7 @@ def train_answerer(model, train, val=None, epochs: int = 40, batch: int = 64, lr
         order, tot, correct = permutation(len(y), seed, epoch), 0.0, 0
         for i in range(0, len(y), batch):
             idx = order[i:i + batch]
-            logits = model.forward_features(x[idx], _rows(tokens, idx), box=_rows(box, idx))
+            logits = model.forward_features(model.from_cache(x[idx]), _rows(tokens, idx), box=_rows(box, idx))
             loss = F.cross_entropy(logits, y[idx])
             opt.zero_grad()
             loss.backward()

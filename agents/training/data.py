@@ -18,7 +18,7 @@ from tqdm import tqdm
 
 from mjembodied.render.scene_io import write_atomic
 
-from ..encoders import build_encoder
+from ..encoders import build_encoder, cached_kind, split_feature_kind
 from ..frames import as_frames
 
 
@@ -53,8 +53,9 @@ class EpisodeSet:
 
 
 def feature_kind(model) -> str:
-    """The cached features ``model`` trains on: those of its pre-trained encoder."""
-    return model.config.get("pretraining", model.config["encoder"])
+    """The cached features ``model`` trains on: those of its pre-trained encoder (the maps
+    before its fine-tuned blocks, for a model with ``tune``)."""
+    return cached_kind(model.config.get("pretraining", model.config["encoder"]), model.config.get("tune"))
 
 
 def concat(sets) -> EpisodeSet:
@@ -118,10 +119,14 @@ def _encoder(kind: str, state: dict):
 def encode_frame_file(path, kind: str, state: dict, size: int = 224, batch: int = 64,
                       rows=None) -> torch.Tensor:
     """float16 ``(F, D)`` features of every frame stored in ``path`` by :class:`FeatureCache`
-    (or of the frames at ``rows`` only, in that order)."""
+    (or of the frames at ``rows`` only, in that order). ``kind`` ``ENCODER@LAYER``: that
+    layer's maps instead of the last (:func:`~mjembodied.agents.encoders.split_feature_kind`)."""
     frames = np.memmap(path, dtype=np.uint8, mode="r").reshape(-1, size, size, 3)
     rows = np.arange(len(frames)) if rows is None else np.asarray(rows, dtype=np.int64)
-    enc, out = _encoder(kind, state), []
+    enc_kind, layer = split_feature_kind(kind)
+    enc, out = _encoder(enc_kind, state), []
+    layer = layer or enc.layer_names[-1]
     for i in tqdm(range(0, len(rows), batch), desc=f"encode {kind}", unit="batch", leave=False):
-        out.append(enc(as_frames(np.asarray(frames[rows[i:i + batch]]))).flatten(1).half())
+        x = as_frames(np.asarray(frames[rows[i:i + batch]]))
+        out.append(enc.feature_maps(x, [layer])[layer].flatten(1).half())
     return torch.cat(out)

@@ -34,6 +34,7 @@ from mjembodied.render.scene_io import write_atomic
 from .. import registry
 from ..answerers import NUM_FRAMES
 from ..checkpoint import save_checkpoint, state_digest
+from ..encoders import cached_kind, split_feature_kind
 from ..vocab import Vocab
 from . import simdata
 from .answer_sl import accuracy, train_answerer
@@ -102,6 +103,7 @@ class Pipeline:
         return self.dir / f"encoder_{kind.replace('/', '+')}-{digest}.pt"
 
     def encoder(self, kind: str) -> dict:
+        kind = split_feature_kind(kind)[0]
         path = self.encoder_path(kind)
         if path.is_file():
             return torch.load(path, map_location="cpu", weights_only=True)["state_dict"]
@@ -188,7 +190,8 @@ class Pipeline:
         task = TASK_OF[kind]
         last = None if kind == "navigator" else NUM_FRAMES
         first = bool(arch.get("first_frame"))  # EVR: the spawn view defines the target
-        train, val = self.episodes(task, "train", enc, last, first), self.episodes(task, "val", enc, last, first)
+        cached = cached_kind(enc, arch.get("tune"))  # the maps before the fine-tuned blocks, if any
+        train, val = self.episodes(task, "train", cached, last, first), self.episodes(task, "val", cached, last, first)
         words = Vocab.for_words(ep["question"] for ep in train.episodes).tokens
         labels = None
         if kind != "navigator":
@@ -217,7 +220,7 @@ class Pipeline:
             val_metrics = {k: v for k, v in kept.items() if k.startswith("val_")}
             val_metrics.update(epoch=kept["epoch"], dagger_round=dagger_rounds)
         else:  # answerers also learn from target views on more training houses
-            train = train.merged(self.views(task, "train", enc))
+            train = train.merged(self.views(task, "train", cached))
             history = train_answerer(model, train, val, epochs=epochs, seed=self.seed,
                                      resume_path=resume, log=self.log)
             val_metrics = {"val_acc": accuracy(model, val.episodes, val.feats)}

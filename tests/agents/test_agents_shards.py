@@ -57,6 +57,12 @@ def test_load_shards_encodes_the_stored_frames(tmp_path):
         a = data.feats["eqa_cnn"][full["start"] + full["length"] - cut["length"]:full["start"] + full["length"]]
         assert torch.equal(a, tail.feats["eqa_cnn"][cut["start"]:cut["start"] + cut["length"]])
         assert cut["question"] == full["question"] and cut["actions"] == full["actions"][-cut["length"]:]
+    conv3 = load_shards(paths, "eqa_cnn@conv3", enc.state_dict(), last=2)  # maps before fine-tuned blocks
+    assert conv3.feats["eqa_cnn@conv3"].shape == (len(tail.feats["eqa_cnn"]), 32 * 24 * 24)
+    with torch.no_grad():
+        expect = enc.conv3(enc.conv2(enc.conv1(torch.as_tensor(frames[-1:]).permute(0, 3, 1, 2).float() / 255)))
+    last = tail.episodes[2]["start"] + tail.episodes[2]["length"] - 1
+    assert torch.allclose(conv3.feats["eqa_cnn@conv3"][last].float(), expect.flatten(), atol=1e-2)
 
 
 def test_other_encoder_weights_never_reuse_cached_features(tmp_path):

@@ -1,5 +1,6 @@
 """Training mechanics: oracle actions → planner/controller targets, determinism, resuming."""
 
+import pytest
 import torch
 
 from mjembodied import agents
@@ -77,3 +78,36 @@ def test_answerer_training_runs_and_is_deterministic():
         h = train_answerer(q, data, data, epochs=3, seed=0, log=lambda *a: None)
         outs.append(h)
     assert outs[0] == outs[1]
+
+
+def test_fine_tuned_blocks_train_on_cached_maps_and_match_the_frame_path():
+    """``tune``: conv4 trains over cached conv3 maps; conv1–3 stay fixed; the model then
+    answers from raw frames exactly as from the cached maps (the attack path is the same)."""
+    torch.manual_seed(0)
+    q = agents.build("qa", words=WORDS, labels=["red", "blue"], tune="conv4")
+    assert q.cached_layer == "conv3"
+    frames = torch.rand(24 * 5, 3, 224, 224)
+    q.eval()
+    with torch.no_grad():
+        maps = q.encoder.feature_maps(frames, ["conv3"])["conv3"].flatten(1)
+    eps = [dict(start=5 * i, length=5, actions=[0] * 4 + [S_], question="what color is the sofa",
+                answer="red" if i % 2 else "blue", category="sofa") for i in range(24)]
+    data = EpisodeSet({"eqa_cnn@conv3": maps.half()}, eps)
+    before = _state(q)
+    train_answerer(q, data, epochs=2, seed=0, log=lambda *a: None)
+    after = _state(q)
+    changed = {k.split(".")[1] for k in after if k.startswith("encoder.") and not torch.equal(before[k], after[k])}
+    assert changed == {"conv4"}
+    q.eval()
+    with torch.no_grad():
+        cached = q.forward_features(q.from_cache(data.feats["eqa_cnn@conv3"][:5].float())[None],
+                                    q.question_tokens("what color is the sofa"))
+        direct = q.logits(frames[:5], "what color is the sofa")
+    assert torch.allclose(cached, direct, atol=2e-2)
+
+
+def test_navigators_refuse_tune():
+    with pytest.raises(ValueError, match="tune"):
+        agents.build("pacman", words=WORDS, tune="conv4")
+    with pytest.raises(ValueError, match="cannot fine-tune from layer 'conv1'"):
+        agents.build("qa", words=WORDS, labels=["red"], tune="conv1")
