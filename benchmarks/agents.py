@@ -238,7 +238,8 @@ def _markdown(res) -> str:
             lines.append(f"| {label} | {_pct(rows[key])} |")
     if res.get("qa_by_type"):
         lines += ["", "QA (oracle nav) by question type: " + ", ".join(f"{t}: {_pct(a)}" for t, a in res["qa_by_type"].items())]
-    lines.append(f"\n{len(res['houses'])} evaluation houses (seeds {res['houses'][0]}..), {res['seconds']:.0f} s")
+    seeds = [h.split("-")[0] for h in res["houses"]]  # folder names start with the house seed
+    lines.append(f"\n{len(seeds)} houses (seeds {seeds[0]}–{seeds[-1]}), {res['seconds']:.0f} s")
     return "\n".join(lines)
 
 
