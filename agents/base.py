@@ -16,7 +16,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from .encoders import build_encoder, cached_kind, feature_dim
+from .encoders import build_encoder, cached_kind, feature_dim, split_feature_kind
 from .frames import as_frames
 from .vocab import Vocab
 
@@ -36,7 +36,7 @@ class EmbodiedModel(nn.Module):
         self.tune = config.get("tune")
         self.cached_layer = None
         if self.tune:
-            self.cached_layer = cached_kind(config.get("encoder", "eqa_cnn"), self.tune).split("@")[1]
+            self.cached_layer = split_feature_kind(cached_kind(config.get("encoder", "eqa_cnn"), self.tune))[1]
             self._cached_shape = self.encoder.layer_shape(self.cached_layer)
 
     @property

@@ -80,7 +80,8 @@ def plan_to_goal(field: DistanceField, start, lattice: Lattice = Lattice(), face
         out_actions, out_poses, start = _escape(field, start, lattice)
         rest = plan_to_goal(field, start, lattice, face, max_expansions)
         return Plan(out_actions + rest.actions, out_poses + rest.poses)
-    if not np.isfinite(float(field(start[:2]))):
+    d_start = float(field(start[:2]))
+    if not np.isfinite(d_start):
         raise PlanningError(f"the goal is unreachable from ({start[0]:.2f}, {start[1]:.2f})")
     res, ox, oy = occ.resolution, float(occ.origin[0]), float(occ.origin[1])
     steps = np.where(np.isfinite(field.distance), field.distance / lattice.step, np.inf)
@@ -88,7 +89,6 @@ def plan_to_goal(field: DistanceField, start, lattice: Lattice = Lattice(), face
     cos = np.array([math.cos(start[2] + k * lattice.turn) * lattice.step for k in range(nturn)])
     sin = np.array([math.sin(start[2] + k * lattice.turn) * lattice.step for k in range(nturn)])
     nsub = max(int(math.ceil(lattice.step / (res / 2))), 1)
-    h_far = float(field(start[:2])) / lattice.step  # heuristic of a start outside the grid
     # best g per rounded (x, y, heading) key: a dense table over the grid's extent and the
     # start (forward moves never leave the grid's free cells), offset by (kx0, ky0)
     key_inv, (hmax, wmax) = 2.0 / res, occ.free.shape
@@ -97,7 +97,7 @@ def plan_to_goal(field: DistanceField, start, lattice: Lattice = Lattice(), face
     kx0, ky0 = min(kx) - 4, min(ky) - 4
     shape = (max(kx[0] + 2 * wmax, kx[1]) + 5 - kx0, max(ky[0] + 2 * hmax, ky[1]) + 5 - ky0, nturn)
     xs, ys, ks, parents, acts, goal_node = _astar(
-        start[0], start[1], h_far, steps, np.ascontiguousarray(occ.free), np.ascontiguousarray(field.goal),
+        start[0], start[1], d_start / lattice.step, steps, np.ascontiguousarray(occ.free), np.ascontiguousarray(field.goal),
         ox, oy, 1.0 / res, key_inv, cos, sin, nsub, max_expansions, _best_table(shape), kx0, ky0)
     if goal_node < 0:
         raise PlanningError(f"no action sequence reaches the goal from ({start[0]:.2f}, "
@@ -144,6 +144,12 @@ def _cell(x, y, ox, oy, inv, hmax, wmax):
 
 
 @njit(cache=True)
+def _key(x, y, k, key_inv, kx0, ky0, shape):
+    """Flat index into the (x, y, heading) table of the pose rounded to half a cell."""
+    return ((int(np.rint(x * key_inv)) - kx0) * shape[1] + int(np.rint(y * key_inv)) - ky0) * shape[2] + k
+
+
+@njit(cache=True)
 def _before(f, h, g, i, heap_f, heap_h, heap_g, heap_i, j):
     """Whether entry (f, h, g, i) sorts before heap entry ``j`` (tuple order, as heapq)."""
     if f != heap_f[j]:
@@ -178,7 +184,7 @@ def _astar(sx, sy, h_far, steps, free, goal, ox, oy, inv, key_inv, cos, sin, nsu
     heap_f[0], heap_h[0], heap_g[0], heap_i[0] = h0, h0, 0, 0
     size = 1
     flat = best.reshape(-1)
-    b = ((int(np.rint(sx * key_inv)) - kx0) * best.shape[1] + int(np.rint(sy * key_inv)) - ky0) * nturn
+    b = _key(sx, sy, 0, key_inv, kx0, ky0, best.shape)
     flat[b], touched[0], nt = 0, b, 1
     goal_node, expansions = -1, 0
     while size > 0:
@@ -222,7 +228,7 @@ def _astar(sx, sy, h_far, steps, free, goal, ox, oy, inv, key_inv, cos, sin, nsu
                 nx, ny, nk = x + dx, y + dy, k
             else:
                 nx, ny, nk = x, y, (k + (1 if action == 1 else -1)) % nturn
-            b = ((int(np.rint(nx * key_inv)) - kx0) * best.shape[1] + int(np.rint(ny * key_inv)) - ky0) * nturn + nk
+            b = _key(nx, ny, nk, key_inv, kx0, ky0, best.shape)
             if g1 < flat[b]:
                 if flat[b] == _UNSEEN:
                     touched[nt] = b

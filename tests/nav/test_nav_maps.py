@@ -129,7 +129,7 @@ def test_spawn_too_far_raises_with_the_longest_length(world):
         w.spawn([w.house.object("sofa_0")], 400, np.random.default_rng(0))
 
 
-def test_compiled_search_matches_its_interpreted_source_and_reuses_its_table(world):
+def test_compiled_search_matches_its_interpreted_source_and_reuses_its_table(world, monkeypatch):
     """The A* runs compiled (numba): the same source run by the interpreter must give the
     same plans bit for bit, and a repeated search (the key table is reused) the same again."""
     from mjembodied.nav import planner
@@ -138,12 +138,8 @@ def test_compiled_search_matches_its_interpreted_source_and_reuses_its_table(wor
     starts = [(4.0, 2.0, 0.0), (1.0, 5.6, 2.0), (5.5, 2.5, -1.3), (2.0, 1.2, 3.1)]
     compiled = [w.plan(s, [plant]) for s in starts]
     again = [w.plan(s, [plant]) for s in starts]
-    fast = planner._astar
-    planner._astar = fast.py_func
-    try:
-        interpreted = [w.plan(s, [plant]) for s in starts]
-    finally:
-        planner._astar = fast
+    monkeypatch.setattr(planner, "_astar", planner._astar.py_func)
+    interpreted = [w.plan(s, [plant]) for s in starts]
     for c, a, i in zip(compiled, again, interpreted):
         assert len(c) > 30
         assert (c.actions, c.poses) == (a.actions, a.poses) == (i.actions, i.poses)
