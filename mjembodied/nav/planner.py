@@ -11,7 +11,7 @@ half a turn step), as the EQA oracle does.
 
 The search runs compiled (numba, cached on disk after the first call's ~3 s compile): on
 300 plans in 12 training houses it returned exactly the plans of the earlier pure-Python
-``heapq`` search, 27× faster; ``_astar.py_func`` is the same source, interpreted.
+``heapq`` search, 25–27× faster; ``_astar.py_func`` is the same source, interpreted.
 """
 
 from __future__ import annotations
