@@ -101,6 +101,26 @@ class Navigator(EmbodiedModel):
         hidden = self.planner(x, hidden)
         return self.planner_head(self.planner_output(hidden)), hidden
 
+    def planner_sequence(self, img, q, prev_actions):
+        """The planner over whole sequences, teacher-forced: image embeddings ``(B, P, ·)``,
+        question encodings ``(B, Q)``, previous actions ``(B, P)`` → (action logits
+        ``(B, P, 4)``, planner outputs ``(B, P, hidden)``; None for the reactive model).
+        Equal to :meth:`planner_step` over ``p = 0 … P−1`` (to float rounding), but the
+        recurrence runs in ATen's fused LSTM / GRU kernel: about 3× faster forward and
+        backward on the CPU than a Python loop of cells."""
+        q = q.unsqueeze(1).expand(-1, img.shape[1], -1)
+        if self.memory == "none":
+            return self.react(torch.cat([img, q], 2)), None
+        x = torch.cat([img, q, self.act_embed(prev_actions)], 2)
+        cell = self.planner
+        weights = [cell.weight_ih, cell.weight_hh, cell.bias_ih, cell.bias_hh]
+        h0 = x.new_zeros(1, x.shape[0], cell.hidden_size)
+        if self.memory == "lstm":
+            out = torch.lstm(x, (h0, h0), weights, True, 1, 0.0, self.training, False, True)[0]
+        else:
+            out = torch.gru(x, h0, weights, True, 1, 0.0, self.training, False, True)[0]
+        return self.planner_head(out), out
+
     def planner_output(self, hidden) -> torch.Tensor:
         """The planner state ``(B, hidden)`` the heads read (the LSTM's h)."""
         return hidden[0] if self.memory == "lstm" else hidden
@@ -124,14 +144,14 @@ class Navigator(EmbodiedModel):
             feats, maps = self.encode(frames), None
         q = self.question(self.question_tokens(question))
         img = self.image(feats, q.expand(feats.shape[0], -1))
+        if prev_actions is not None:  # teacher-forced: the fused recurrence
+            logits = self.planner_sequence(img.unsqueeze(0), q, prev_actions.long().view(1, -1))[0][0]
+            return (logits, maps) if return_features else logits
         out, hidden, prev = [], None, torch.tensor([START])
         for t in range(img.shape[0]):
-            if prev_actions is not None:
-                prev = prev_actions[t:t + 1].long()
             logit, hidden = self.planner_step(img[t:t + 1], q, prev, hidden)
             out.append(logit)
-            if prev_actions is None:
-                prev = logit.argmax(1).detach()
+            prev = logit.argmax(1).detach()
         logits = torch.cat(out)
         return (logits, maps) if return_features else logits
 
@@ -143,12 +163,14 @@ class Navigator(EmbodiedModel):
 
     @torch.no_grad()
     def act(self, observation, state: dict):
-        """One environment step → (action index in ``ACTIONS``, new state)."""
+        """One environment step → (action index in ``ACTIONS``, new state); the state's
+        ``features`` are the encoder's flat features ``(1, D)`` of this observation."""
         if state is None or "q" not in state:
             raise ValueError("call initial_state(question) first and pass its state to act()")
         self.eval()
-        img = self.image(self.encode(frame_of(observation)), state["q"])
-        state = dict(state, steps=state["steps"] + 1)
+        feats = self.encode(frame_of(observation))
+        img = self.image(feats, state["q"])
+        state = dict(state, steps=state["steps"] + 1, features=feats)
         if self.memory != "none" and 0 < state["repeats"] < MAX_FORWARD:
             keep = self.controller_logits(img, torch.tensor([FORWARD]),
                                           self.planner_output(state["hidden"])).argmax(1).item()

@@ -82,6 +82,7 @@ class FeatureCache:
     def __init__(self, encoders: dict, frame_file=None):
         self.encoders = {k: e.eval() for k, e in encoders.items()}
         self.rows = {k: [] for k in encoders}
+        self.given = []  # features handed in by the caller (a policy's own, see add)
         self.count = 0
         self.frame_file = Path(frame_file) if frame_file else None
         if self.frame_file:
@@ -92,9 +93,12 @@ class FeatureCache:
         return cls({kind: _encoder(kind, state) for kind, state in states.items()}, frame_file)
 
     @torch.no_grad()
-    def add(self, frames) -> range:
-        """Encode uint8 ``(N, 224, 224, 3)`` frames; returns their row range."""
+    def add(self, frames, given: torch.Tensor | None = None) -> range:
+        """Encode uint8 ``(N, 224, 224, 3)`` frames; returns their row range. ``given``:
+        features ``(N, D)`` the caller already has for them (kept in :attr:`given`)."""
         frames = np.ascontiguousarray(frames, dtype=np.uint8)
+        if given is not None:
+            self.given.append(given)
         if self.frame_file:
             with open(self.frame_file, "ab") as f:
                 f.write(frames.tobytes())

@@ -59,42 +59,49 @@ def _reactive_targets(actions, labels=None):
 
 
 class _Batcher:
+    """Batches of episodes → the planner and controller losses. Each episode's targets are
+    index tensors built once; only real planner steps are embedded (a batch's padding,
+    about half its steps, is not), and the padded sequence runs through the fused planner
+    (:meth:`~mjembodied.agents.navigators.Navigator.planner_sequence`)."""
+
     def __init__(self, model, episodes, feats):
         self.model, self.eps, self.feats = model, episodes, feats
         targets = _reactive_targets if model.memory == "none" else planner_targets
         self.targets = [targets(ep["actions"], ep.get("labels")) for ep in episodes]
+        self.steps, self.ctrl = [], []
+        for (steps, ctrl), ep in zip(self.targets, episodes):
+            t, pa, a = (torch.tensor(c, dtype=torch.long).reshape(-1) for c in zip(*steps))
+            self.steps.append((t + ep["start"], pa, a))
+            ct = (torch.tensor(c, dtype=torch.long) for c in zip(*ctrl)) if ctrl else None
+            self.ctrl.append(None if ct is None else tuple(ct))
 
     def loss(self, idx, weights):
         m = self.model
-        plans = [self.targets[i] for i in idx]
-        eps = [self.eps[i] for i in idx]
-        B, P = len(idx), max(len(p[0]) for p in plans)
-        frame = torch.zeros(B, P, dtype=torch.long)
+        eps, steps = [self.eps[i] for i in idx], [self.steps[i] for i in idx]
+        B, lengths = len(idx), torch.tensor([len(s[0]) for s in steps])
+        P = int(lengths.max())
+        rows = torch.repeat_interleave(torch.arange(B), lengths)  # (b, p) of every real step
+        cols = torch.cat([torch.arange(n) for n in lengths.tolist()])
+        frame, prev_real, target_real = (torch.cat(c) for c in zip(*steps))
         prev = torch.full((B, P), START, dtype=torch.long)
         target = torch.full((B, P), -100, dtype=torch.long)
-        for b, ((steps, _), ep) in enumerate(zip(plans, eps)):
-            for p, (t, pa, a) in enumerate(steps):
-                frame[b, p], prev[b, p], target[b, p] = ep["start"] + t, pa, a
+        prev[rows, cols], target[rows, cols] = prev_real, target_real
         q = m.question(m.words.encode_batch([ep["question"] for ep in eps]))
-        img = m.image(self.feats[frame].float().flatten(0, 1), q.repeat_interleave(P, 0)).view(B, P, -1)
-        logits, hs, hidden = [], [], None
-        for p in range(P):
-            lg, hidden = m.planner_step(img[:, p], q, prev[:, p], hidden)
-            logits.append(lg)
-            if m.memory != "none":
-                hs.append(m.planner_output(hidden))
-        logits = torch.stack(logits, 1)
+        real = m.image(self.feats[frame].float(), q[rows])
+        img = real.new_zeros(B, P, real.shape[1]).index_put((rows, cols), real)
+        logits, hs = m.planner_sequence(img, q, prev)
         l_plan = F.cross_entropy(logits.reshape(-1, 4), target.reshape(-1), weight=weights, ignore_index=-100)
         valid = target != -100
         stats = {"plan_correct": int(((logits.argmax(-1) == target) & valid).sum()), "plan_n": int(valid.sum())}
-        rows = [(b, ep["start"] + t, p, y) for b, ((_, ctrl), ep) in enumerate(zip(plans, eps)) for t, p, y in ctrl]
-        if not rows:
+        ctrl = [(b, c) for b, c in enumerate(self.ctrl[i] for i in idx) if c is not None]
+        if not ctrl:
             return l_plan, stats
-        rb, rf, rp, ry = (torch.tensor(c) for c in zip(*rows))
-        h = torch.stack(hs, 1)[rb, rp]
-        c_logits = m.controller_logits(m.image(self.feats[rf].float(), q[rb]), torch.full_like(rb, FORWARD), h)
+        rb = torch.cat([torch.full_like(c[0], b) for b, c in ctrl])
+        rf = torch.cat([c[0] + eps[b]["start"] for b, c in ctrl])
+        rp, ry = (torch.cat([c[k] for _, c in ctrl]) for k in (1, 2))
+        c_logits = m.controller_logits(m.image(self.feats[rf].float(), q[rb]), torch.full_like(rb, FORWARD), hs[rb, rp])
         l_ctrl = F.cross_entropy(c_logits, ry)
-        stats.update(ctrl_correct=int((c_logits.argmax(1) == ry).sum()), ctrl_n=len(rows))
+        stats.update(ctrl_correct=int((c_logits.argmax(1) == ry).sum()), ctrl_n=len(ry))
         return l_plan + l_ctrl, stats
 
 

@@ -24,7 +24,7 @@ from tqdm import tqdm
 from mjembodied.render.scene_io import write_atomic
 
 from ..checkpoint import weights_digest
-from .data import EpisodeSet, FeatureCache, concat, encode_frame_file
+from .data import EpisodeSet, FeatureCache, concat, encode_frame_file, feature_kind
 
 
 def settings_digest(fn: str, task: str, stream, kwargs: dict, version: int = 1) -> str:
@@ -52,8 +52,21 @@ def _make_shard(job: dict) -> str:
     fn = getattr(simdata, job["fn"])
     episodes = fn(job["task"], [house], cache, rng, log=lambda *a: None, **job["kwargs"])
     os.replace(tmp_frames, out.with_suffix(".frames"))
+    policy = job["kwargs"].get("policy")
+    if policy is not None and episodes:  # DAgger: keep the features the policy computed
+        _save_policy_features(out, policy, cache.given)
     EpisodeSet(cache.tensors(), episodes).save(out)  # the .pt last: it marks the shard done
     return str(out)
+
+
+def _save_policy_features(out: Path, policy, given: list) -> None:
+    """A DAgger shard's features, as its policy's frozen encoder computed them while acting
+    (one frame at a time), saved where :func:`load_shards` looks for that encoder's: no
+    second encoding pass. Equal to re-encoding the frames in batches but for float16
+    rounding of a few values (checked in the tests)."""
+    feats = torch.cat(given)
+    path = feature_path(out, feature_kind(policy), tag=weights_digest(policy.encoder.state_dict())[:8])
+    write_atomic(path, lambda tmp: torch.save(feats, tmp))
 
 
 def feature_path(path, kind: str, last: int | None = None, tag: str = "", first: bool = False) -> Path:

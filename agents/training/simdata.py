@@ -16,6 +16,7 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
+import torch
 from tqdm import tqdm
 
 # Disjoint seed ranges (first seed, count available).
@@ -175,7 +176,8 @@ def oracle_episodes(task: str, folders, cache, rng: np.random.Generator, spawns=
     """Run ``per_house`` episodes of ``task`` (``eqa`` / ``evr``) in each house (spawn
     distances cycling through ``spawns``) with the closed-loop oracle — the shortest plan is
     re-computed from the robot's actual pose at every step, so controller drift never
-    misleads it — and encode every frame into ``cache``.
+    misleads it — and add every frame to ``cache`` (with a ``policy``, also the features
+    its encoder computed while acting).
 
     ``prior``: the :func:`answer_prior` that entropy-balances EQA questions (None: the
     environment's default). ``noise``: the probability that an executed action is a random non-stop action instead of
@@ -206,7 +208,7 @@ def oracle_episodes(task: str, folders, cache, rng: np.random.Generator, spawns=
                     failures += 1
                     continue
                 frames = ep.pop("frames")
-                rows = cache.add(np.stack(frames))
+                rows = cache.add(np.stack(frames), given=ep.pop("features", None))
                 ep.update(start=rows.start, length=len(rows), house=Path(folder).name)
                 episodes.append(ep)
         finally:
@@ -228,7 +230,7 @@ def _rollout(env, spawn: int, rng, noise: float, policy, max_steps: int, beta: f
         return None
     ep = task.episode
     state = policy.initial_state(ep.question or "") if policy is not None else None
-    frames, actions, labels, plan, idx = [], [], [], None, 0
+    frames, actions, labels, feats, plan, idx = [], [], [], [], None, 0
     d0 = task.distance(ts.observation["pose"])
     while True:
         frame, pose = ts.observation["rgb"], np.asarray(ts.observation["pose"], float)
@@ -241,6 +243,7 @@ def _rollout(env, spawn: int, rng, noise: float, policy, max_steps: int, beta: f
         idx += 1
         if policy is not None:
             act, state = policy.act(frame, state)
+            feats.append(state["features"])
             if beta > 0 and rng.random() < beta:
                 act = label
         elif label != STOP and noise > 0 and rng.random() < noise:
@@ -261,6 +264,8 @@ def _rollout(env, spawn: int, rng, noise: float, policy, max_steps: int, beta: f
            "answer": ep.answer, "question_type": ep.question_type or task.name,
            "category": target.category, "target": target.id, "spawn_steps": spawn,
            "d_0": d0, "d_T": task.distance(ts.observation["pose"])}
+    if feats:  # the policy's encoder features of its frames, cached as they are
+        out["features"] = torch.cat(feats).half()
     if "target_box" in ep.info:  # EVR: the target's box in the first view
         out["target_box"] = [float(v) for v in ep.info["target_box"]]
     return out

@@ -97,6 +97,25 @@ def test_pacman_controller_repeats_forward_at_most_five_times():
     assert len(planner_calls) == 3  # steps 1, 6, 11: five forwards per planner decision
 
 
+@pytest.mark.parametrize("name", ["pacman", "nav-gru", "nav-react"])
+def test_fused_planner_sequence_equals_the_step_loop(name):
+    model = _build(name).train()  # training mode: what behaviour cloning runs
+    img = torch.randn(3, 7, model.look.out_dim + model.img_fc[0].out_features, requires_grad=True)
+    q = model.question(model.question_tokens(["what color is the sofa", "what room", "the sofa"]))
+    prev = torch.randint(0, 5, (3, 7))
+    logits, outs = model.planner_sequence(img, q, prev)
+    hidden, steps = None, []
+    for p in range(7):
+        lg, hidden = model.planner_step(img[:, p], q, prev[:, p], hidden)
+        steps.append(lg)
+        if outs is not None:
+            assert torch.allclose(outs[:, p], model.planner_output(hidden), atol=1e-5)
+    assert torch.allclose(logits, torch.stack(steps, 1), atol=1e-5)
+    g_fused = torch.autograd.grad(logits.square().sum(), img)[0]
+    g_loop = torch.autograd.grad(torch.stack(steps, 1).square().sum(), img)[0]
+    assert torch.allclose(g_fused, g_loop, atol=1e-5)
+
+
 def test_react_has_no_memory():
     model = _build("nav-react").eval()
     frame = np.random.default_rng(1).integers(0, 255, (224, 224, 3), dtype=np.uint8)

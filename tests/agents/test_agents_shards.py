@@ -75,3 +75,20 @@ def test_other_encoder_weights_never_reuse_cached_features(tmp_path):
     fb = load_shards(paths, "eqa_cnn", b.state_dict()).feats["eqa_cnn"]  # a re-trained encoder
     assert not torch.allclose(fa.float(), fb.float())
     assert len(list(paths[0].parent.glob(f"{paths[0].stem}.eqa_cnn-*.feats"))) == 2
+
+
+def test_dagger_shards_keep_the_features_the_policy_computed(tmp_path):
+    from mjembodied import agents
+    from mjembodied.agents.training.data import encode_frame_file
+    torch.manual_seed(0)
+    nav = agents.build("pacman", words=["<pad>", "<unk>"]).eval()
+    paths = build_shards("oracle_episodes", "eqa", SEEDS[:1], tmp_path, [0, 5, 0],
+                         dict(KWARGS, policy=nav, beta=0.0))
+    state = nav.encoder.state_dict()
+    kept = feature_path(paths[0], "eqa_cnn", tag=weights_digest(state)[:8])
+    assert kept.is_file()  # written with the shard: no second encoding pass
+    feats = torch.load(kept, weights_only=True)
+    frames = encode_frame_file(paths[0].with_suffix(".frames"), "eqa_cnn", state)  # batched re-encoding
+    assert feats.shape == frames.shape == (sum(e["length"] for e in EpisodeSet.load(paths[0]).episodes), 3200)
+    assert torch.allclose(feats.float(), frames.float(), atol=1e-2)
+    assert torch.equal(load_shards(paths, "eqa_cnn", state).feats["eqa_cnn"], feats)
