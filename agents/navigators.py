@@ -145,6 +145,9 @@ class Navigator(EmbodiedModel):
         q = self.question(self.question_tokens(question))
         img = self.image(feats, q.expand(feats.shape[0], -1))
         if prev_actions is not None:  # teacher-forced: the fused recurrence
+            if prev_actions.numel() != img.shape[0]:
+                raise ValueError(f"prev_actions must give one previous action per frame: {img.shape[0]} "
+                                 f"frames, {prev_actions.numel()} actions")
             logits = self.planner_sequence(img.unsqueeze(0), q, prev_actions.long().view(1, -1))[0][0]
             return (logits, maps) if return_features else logits
         out, hidden, prev = [], None, torch.tensor([START])

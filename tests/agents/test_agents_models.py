@@ -177,3 +177,20 @@ def test_evr_reads_the_target_box():
     cover = box_cover(torch.tensor([[0.0, 0.0, 0.5, 0.5], [0.51, 0.51, 0.52, 0.52]]), 10, 10).view(2, 10, 10)
     assert torch.allclose(cover[0, :5, :5], torch.ones(5, 5)) and cover[0, 5:].sum() == 0 and cover[0, :, 5:].sum() == 0
     assert cover[1, 5, 5] == pytest.approx(1.0) and cover[1].sum() == pytest.approx(1.0)
+
+
+def test_navigator_logits_with_given_actions_follow_them():
+    model = _build("pacman").eval()
+    frames = torch.rand(4, 224, 224, 3)
+    prev = torch.tensor([4, 0, 1, 0])
+    with torch.no_grad():
+        got = model.logits(frames, "what color is the sofa", prev_actions=prev)
+        q = model.question(model.question_tokens("what color is the sofa"))
+        img = model.image(model.encode(frames), q.expand(4, -1))
+        hidden, want = None, []
+        for t in range(4):
+            lg, hidden = model.planner_step(img[t:t + 1], q, prev[t:t + 1], hidden)
+            want.append(lg)
+    assert torch.allclose(got, torch.cat(want), atol=1e-5)
+    with pytest.raises(ValueError, match="one previous action per frame"):
+        model.logits(frames, "what color is the sofa", prev_actions=prev[:3])
