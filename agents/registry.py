@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
-import difflib
 from pathlib import Path
+
+from mjembodied.errors import did_you_mean
 
 from .checkpoint import load_checkpoint, model_classes
 
@@ -29,9 +30,8 @@ def available() -> list[str]:
 
 def check_name(name: str) -> str:
     if name not in MODELS:
-        close = difflib.get_close_matches(name, MODELS, n=3)
-        hint = f" Did you mean {', '.join(repr(c) for c in close)}?" if close else ""
-        raise ValueError(f"unknown agent model {name!r}.{hint} Available: {', '.join(MODELS)}")
+        hint = did_you_mean(name, MODELS)
+        raise ValueError(f"unknown agent model {name!r}; {hint + ' ' if hint else ''}available: {', '.join(MODELS)}")
     return name
 
 

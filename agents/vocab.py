@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
-import difflib
 import re
 
 import torch
+
+from mjembodied.errors import did_you_mean
 
 PAD, UNK = "<pad>", "<unk>"
 _TOKEN = re.compile(r"[a-z0-9]+")
@@ -55,7 +56,6 @@ class Vocab:
     def id_of(self, token: str) -> int:
         """Index of an answer / class name; ``ValueError`` with close names if unknown."""
         if token not in self.index:
-            close = difflib.get_close_matches(token, self.tokens, n=3)
-            hint = f"; did you mean {', '.join(close)}?" if close else ""
-            raise ValueError(f"unknown label {token!r}{hint} (known: {len(self.tokens)} labels)")
+            hint = did_you_mean(token, self.tokens)
+            raise ValueError(f"unknown label {token!r}{'; ' + hint if hint else ''} (known: {len(self.tokens)} labels)")
         return self.index[token]

@@ -6,12 +6,13 @@ houses live in ``scenes_mjcf/<name>/`` (installed as ``mjembodied.scenes_mjcf``)
 
 from __future__ import annotations
 
-import difflib
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from mjembodied.errors import did_you_mean
 
 
 def shipped_dir() -> Path:
@@ -55,9 +56,8 @@ def resolve_house(house) -> Path:
     names = shipped_houses()
     if str(house) in names:
         return shipped_dir() / str(house)
-    close = difflib.get_close_matches(str(house), names, n=3, cutoff=0.4)
-    hint = f"did you mean {', '.join(map(repr, close))}?" if close else \
-        f"shipped houses: {names}" if names else "no houses are shipped yet"
+    hint = did_you_mean(house, names, cutoff=0.4) or (f"shipped houses: {names}" if names
+                                                      else "no houses are shipped yet")
     raise ValueError(f"unknown house {house!r}: not a folder and not a shipped house; {hint} "
                      "(or pass the path of a house folder)")
 

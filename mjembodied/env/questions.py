@@ -22,6 +22,8 @@ import re
 from collections import Counter, defaultdict
 from dataclasses import dataclass
 
+from mjembodied.errors import did_you_mean
+
 QUESTION_TYPES = ("color", "color_room", "location", "preposition")
 TEMPLATES = {
     "color": "what color is the {obj}?",
@@ -91,9 +93,8 @@ class Vocabulary:
 
     def answer_id(self, answer: str) -> int:
         if answer not in self._answer_index:
-            import difflib
-            close = difflib.get_close_matches(answer, self.answers, n=3)
-            raise ValueError(f"unknown answer {answer!r}" + (f"; did you mean {close}?" if close else ""))
+            hint = did_you_mean(answer, self.answers)
+            raise ValueError(f"unknown answer {answer!r}" + (f"; {hint}" if hint else ""))
         return self._answer_index[answer]
 
     def encode(self, text: str, length: int) -> list[int]:

@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
-import difflib
 import importlib
 
 from dm_control import composer
+
+from mjembodied.errors import did_you_mean
 
 from ..render import track_physics
 
@@ -34,9 +35,8 @@ class HouseEnvironment(composer.Environment):
 
 def task_class(name: str):
     if name not in TASKS:
-        close = difflib.get_close_matches(str(name), ALL_TASKS, n=3, cutoff=0.3)
-        hint = f"; did you mean {', '.join(map(repr, close))}?" if close else ""
-        raise ValueError(f"unknown task {name!r}{hint} (tasks: {list(ALL_TASKS)})")
+        hint = did_you_mean(name, ALL_TASKS, cutoff=0.3)
+        raise ValueError(f"unknown task {name!r}{'; ' + hint if hint else ''} (tasks: {list(ALL_TASKS)})")
     mod, cls = TASKS[name].split(":")
     return getattr(importlib.import_module(mod), cls)
 

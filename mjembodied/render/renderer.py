@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-import difflib
-
 import mujoco
 import numpy as np
+
+from mjembodied.errors import did_you_mean
 
 from . import contexts
 
@@ -18,9 +18,8 @@ def camera_id(model: mujoco.MjModel, camera) -> int:
         cid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
         if cid < 0:
             names = [model.camera(i).name for i in range(model.ncam)]
-            close = difflib.get_close_matches(camera, names, n=3, cutoff=0.5)
-            hint = f"did you mean {', '.join(map(repr, close))}? " if close else ""
-            raise ValueError(f"unknown camera {camera!r}; {hint}the model has cameras {names}")
+            hint = did_you_mean(camera, names, cutoff=0.5)
+            raise ValueError(f"unknown camera {camera!r}; {hint + ' ' if hint else ''}the model has cameras {names}")
         return cid
     cid = int(camera)
     if not -1 <= cid < model.ncam:

@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-import difflib
-
 import mujoco
 import numpy as np
+
+from mjembodied.errors import did_you_mean
 
 from . import contexts
 
@@ -32,10 +32,9 @@ def texture_id(model: mujoco.MjModel, name: str) -> int:
     """Id of the 2D texture ``name``; unknown names raise ``ValueError`` with suggestions."""
     tid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_TEXTURE, name) if isinstance(name, str) else -1
     if tid < 0:
-        close = difflib.get_close_matches(str(name), texture_names(model), n=3, cutoff=0.5)
-        hint = f"; did you mean {', '.join(map(repr, close))}?" if close else \
-            f"; the model has {len(texture_names(model))} 2D textures (see texture_names(model))"
-        raise ValueError(f"unknown texture {name!r}{hint}")
+        hint = did_you_mean(name, texture_names(model), cutoff=0.5) or \
+            f"the model has {len(texture_names(model))} 2D textures (see texture_names(model))"
+        raise ValueError(f"unknown texture {name!r}; {hint}")
     if model.tex_type[tid] != mujoco.mjtTexture.mjTEXTURE_2D:
         raise ValueError(f"texture {name!r} is not a 2D texture (cube and skybox textures "
                          "cannot be read or written here)")

@@ -27,6 +27,8 @@ from pathlib import Path
 import numpy as np
 from dm_control.composer.observation import observable
 
+from mjembodied.errors import did_you_mean
+
 from ..questions import (QUESTION_TYPES, AnswerPrior, Question, Vocabulary,
                          balanced_questions)
 from .base import Episode, HouseTask
@@ -84,10 +86,9 @@ class EQATask(HouseTask):
         texts = [q.text for q in self.questions]
         if question in texts:
             return self.questions[texts.index(question)]
-        import difflib
-        close = difflib.get_close_matches(str(question), texts, n=3)
-        raise ValueError(f"question {question!r} is not in this house's set"
-                         + (f"; did you mean {close}?" if close else f"; it has {texts[:5]}..."))
+        hint = did_you_mean(question, texts)
+        raise ValueError(f"question {question!r} is not in this house's set; "
+                         + (hint or f"it has {texts[:5]}..."))
 
     def sample_episode(self, rng, physics):
         def make(q: Question, rng):

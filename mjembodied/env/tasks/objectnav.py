@@ -14,6 +14,8 @@ from __future__ import annotations
 import numpy as np
 from dm_control.composer.observation import observable
 
+from mjembodied.errors import did_you_mean
+
 from ..questions import Vocabulary
 from .base import Episode, HouseTask
 
@@ -28,10 +30,8 @@ class ObjectNavTask(HouseTask):
         if category is not None:
             category = str(category).replace("_", " ")
             if category not in present:
-                import difflib
-                close = difflib.get_close_matches(category, present, n=3)
-                raise ValueError(f"house {self.house.name!r} has no {category!r}"
-                                 + (f"; did you mean {close}?" if close else f"; it has {present}"))
+                hint = did_you_mean(category, present)
+                raise ValueError(f"house {self.house.name!r} has no {category!r}; " + (hint or f"it has {present}"))
             present = [category]
         self.goal_categories = present
         self._task_obs["goal"] = observable.Generic(

@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import dataclasses
-import difflib
 
 import mujoco
 import numpy as np
 import torch
+
+from mjembodied.errors import did_you_mean
 
 from .. import textures as _textures
 from . import interp as _interp
@@ -207,10 +208,8 @@ class ProxyRenderer:
                 if isinstance(name, str) else -1
             if mid < 0:
                 names = [m.mesh(i).name for i in range(m.nmesh)]
-                close = difflib.get_close_matches(str(name), names, n=3, cutoff=0.5)
-                hint = f"; did you mean {', '.join(map(repr, close))}?" if close else \
-                    f"; the model has meshes {names}"
-                raise ValueError(f"unknown mesh {name!r} in mesh_vertices{hint}")
+                hint = did_you_mean(name, names, cutoff=0.5) or f"the model has meshes {names}"
+                raise ValueError(f"unknown mesh {name!r} in mesh_vertices; {hint}")
             shape = (int(m.mesh_vertnum[mid]), 3)
             if not torch.is_tensor(verts) or tuple(verts.shape) != shape or \
                     not verts.is_floating_point():
