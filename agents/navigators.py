@@ -106,8 +106,9 @@ class Navigator(EmbodiedModel):
         question encodings ``(B, Q)``, previous actions ``(B, P)`` → (action logits
         ``(B, P, 4)``, planner outputs ``(B, P, hidden)``; None for the reactive model).
         Equal to :meth:`planner_step` over ``p = 0 … P−1`` (to float rounding), but the
-        recurrence runs in ATen's fused LSTM / GRU kernel: about 3× faster forward and
-        backward on the CPU than a Python loop of cells."""
+        recurrence runs in ATen's fused LSTM / GRU kernel: forward and backward on the CPU
+        about 3× (LSTM) and 1.7× (GRU) faster than a Python loop of cells
+        (``benchmarks/planner_speed.py``)."""
         q = q.unsqueeze(1).expand(-1, img.shape[1], -1)
         if self.memory == "none":
             return self.react(torch.cat([img, q], 2)), None
