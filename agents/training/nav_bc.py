@@ -71,9 +71,12 @@ class _Batcher:
         self.steps, self.ctrl = [], []
         for (steps, ctrl), ep in zip(self.targets, episodes):
             t, pa, a = (torch.tensor(c, dtype=torch.long).reshape(-1) for c in zip(*steps))
-            self.steps.append((t + ep["start"], pa, a))
-            ct = (torch.tensor(c, dtype=torch.long) for c in zip(*ctrl)) if ctrl else None
-            self.ctrl.append(None if ct is None else tuple(ct))
+            self.steps.append((t + ep["start"], pa, a))  # (frame row, previous action, target)
+            if ctrl:  # (frame row, planner step, repeat) of each controller decision
+                f, p, y = (torch.tensor(c, dtype=torch.long) for c in zip(*ctrl))
+                self.ctrl.append((f + ep["start"], p, y))
+            else:
+                self.ctrl.append(None)
 
     def loss(self, idx, weights):
         m = self.model
@@ -97,8 +100,7 @@ class _Batcher:
         if not ctrl:
             return l_plan, stats
         rb = torch.cat([torch.full_like(c[0], b) for b, c in ctrl])
-        rf = torch.cat([c[0] + eps[b]["start"] for b, c in ctrl])
-        rp, ry = (torch.cat([c[k] for _, c in ctrl]) for k in (1, 2))
+        rf, rp, ry = (torch.cat([c[k] for _, c in ctrl]) for k in range(3))
         c_logits = m.controller_logits(m.image(self.feats[rf].float(), q[rb]), torch.full_like(rb, FORWARD), hs[rb, rp])
         l_ctrl = F.cross_entropy(c_logits, ry)
         stats.update(ctrl_correct=int((c_logits.argmax(1) == ry).sum()), ctrl_n=len(ry))

@@ -69,6 +69,43 @@ def test_bc_is_deterministic_resumable_and_learns(tmp_path):
     assert all(torch.equal(runs[0][k], resumed[k]) for k in resumed)
 
 
+@pytest.mark.parametrize("name", ["pacman", "nav-gru", "nav-react"])
+def test_bc_batch_loss_equals_a_per_episode_step_loop(name):
+    """The batched loss (real steps only, padded fused planner) is the plain definition:
+    every episode on its own, planner_step by planner_step."""
+    from mjembodied.agents.navigators import FORWARD
+    from mjembodied.agents.training.nav_bc import _Batcher, action_weights
+    data = _episodes()
+    for ep in data.episodes[::3]:  # DAgger-like labels: the oracle disagreed at some frames
+        ep["labels"] = [S_ if a == F_ and i % 2 else a for i, a in enumerate(ep["actions"])]
+    torch.manual_seed(0)
+    m = agents.build(name, words=WORDS).eval()
+    batcher = _Batcher(m, data.episodes, data.feats["eqa_cnn"])
+    w = action_weights(batcher)
+    idx = [0, 5, 3, 9, 12, 1, 20]
+    loss, stats = batcher.loss(idx, w)
+    plan_lg, plan_y, ctrl_lg, ctrl_y = [], [], [], []
+    for i in idx:
+        ep, (steps, ctrl) = data.episodes[i], batcher.targets[i]
+        q = m.question(m.words.encode_batch([ep["question"]]))
+        feats = data.feats["eqa_cnn"][ep["start"]:ep["start"] + ep["length"]].float()
+        hidden, hs = None, []
+        for t, prev, y in steps:
+            lg, hidden = m.planner_step(m.image(feats[t:t + 1], q), q, torch.tensor([prev]), hidden)
+            plan_lg.append(lg)
+            plan_y.append(y)
+            hs.append(None if hidden is None else m.planner_output(hidden))
+        for t, step, y in ctrl:
+            ctrl_lg.append(m.controller_logits(m.image(feats[t:t + 1], q), torch.tensor([FORWARD]), hs[step]))
+            ctrl_y.append(y)
+    want = torch.nn.functional.cross_entropy(torch.cat(plan_lg), torch.tensor(plan_y), weight=w)
+    if ctrl_lg:
+        want = want + torch.nn.functional.cross_entropy(torch.cat(ctrl_lg), torch.tensor(ctrl_y))
+    assert torch.allclose(loss, want, atol=1e-5)
+    assert stats["plan_n"] == len(plan_y) and stats.get("ctrl_n", 0) == len(ctrl_y)
+    assert (name == "nav-react") == (not ctrl_y)
+
+
 def test_answerer_training_runs_and_is_deterministic():
     data = _episodes()
     outs = []
