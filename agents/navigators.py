@@ -107,7 +107,7 @@ class Navigator(EmbodiedModel):
         ``(B, P, 4)``, planner outputs ``(B, P, hidden)``; None for the reactive model).
         Equal to :meth:`planner_step` over ``p = 0 … P−1`` (to float rounding), but the
         recurrence runs in ATen's fused LSTM / GRU kernel: forward and backward on the CPU
-        about 3× (LSTM) and 1.7× (GRU) faster than a Python loop of cells
+        about 2.5–3× (LSTM) and 1.7–1.8× (GRU) faster than a Python loop of cells
         (``benchmarks/planner_speed.py``)."""
         q = q.unsqueeze(1).expand(-1, img.shape[1], -1)
         if self.memory == "none":

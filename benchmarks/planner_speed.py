@@ -42,7 +42,7 @@ def main(argv=None) -> int:
     ap.add_argument("--batch", type=int, default=16, help="episodes a batch (default 16, as in training)")
     ap.add_argument("--steps", type=int, default=45, help="planner steps a padded batch (default 45)")
     ap.add_argument("--repeats", type=int, default=20)
-    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--threads", type=int, default=1, help="torch threads (default 1, as `mjembodied train`)")
     args = ap.parse_args(argv)
     torch.set_num_threads(args.threads)
     words = ["<pad>", "<unk>", "what", "color", "is", "the", "sofa"]
@@ -63,7 +63,7 @@ def main(argv=None) -> int:
 
         tf, tl = _time(fused, args.repeats), _time(loop, args.repeats)
         print(f"| {name} ({model.memory}) | {tf * 1e3:.1f} | {tl * 1e3:.1f} | {tl / tf:.2f}× |")
-    print(f"\nbatch {args.batch} × {args.steps} steps, forward + backward, {args.threads} threads, "
+    print(f"\nbatch {args.batch} × {args.steps} steps, forward + backward, torch threads: {args.threads}, "
           f"mean of {args.repeats}")
     return 0
 
