@@ -149,8 +149,8 @@ class Navigator(EmbodiedModel):
             if prev_actions.numel() != img.shape[0]:
                 raise ValueError(f"prev_actions must give one previous action per frame: {img.shape[0]} "
                                  f"frames, {prev_actions.numel()} actions")
-            logits = self.planner_sequence(img.unsqueeze(0), q, prev_actions.long().view(1, -1))[0][0]
-            return (logits, maps) if return_features else logits
+            logits, _ = self.planner_sequence(img.unsqueeze(0), q, prev_actions.long().view(1, -1))
+            return (logits[0], maps) if return_features else logits[0]
         out, hidden, prev = [], None, torch.tensor([START])
         for t in range(img.shape[0]):
             logit, hidden = self.planner_step(img[t:t + 1], q, prev, hidden)
