@@ -31,7 +31,7 @@ def _collect(task, per_house, spawn, seed, first=False):
         def __init__(self):
             self.frames = []
 
-        def add(self, frames):
+        def add(self, frames, given=None):  # given: a policy's features (none here)
             start = sum(len(f) for f in self.frames)
             self.frames.append(np.asarray(frames, np.uint8))
             return range(start, start + len(frames))

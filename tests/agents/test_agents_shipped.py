@@ -4,6 +4,7 @@ made by ``python -m mjembodied.agents.training.fixed_set``)."""
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 
@@ -39,3 +40,18 @@ def test_fixed_set_is_reproduced():
     for name, (dev, stored_acc, acc) in report.items():
         assert dev < 1e-3, f"{name}: logits deviate by {dev}"
         assert abs(stored_acc - acc) < 1e-6, f"{name}: accuracy {acc} != stored {stored_acc}"
+
+
+def test_fixed_set_is_regenerated_identically(tmp_path):
+    """``make_fixed_set`` (the oracle's episodes on two evaluation houses, the shipped models'
+    outputs) remakes the committed file: same frames, questions, labels and logits."""
+    from mjembodied.agents.training.fixed_set import make_fixed_set
+    torch.set_num_threads(1)
+    fresh = dict(np.load(make_fixed_set(tmp_path / "fixed.npz"), allow_pickle=False))
+    stored = dict(np.load(FIXED, allow_pickle=False))
+    assert set(fresh) == set(stored)
+    for key, value in stored.items():
+        if key.startswith("out_"):
+            assert np.abs(fresh[key] - value).max() < 1e-3, key
+        else:
+            assert np.array_equal(fresh[key], value), key
