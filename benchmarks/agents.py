@@ -7,7 +7,8 @@ d_min (geodesic metres, mean ± 95 % CI half-width) and QA accuracy after that n
 question-only baseline and the answer prior on the same episodes, and EVR accuracy.
 
   python benchmarks/agents.py                       # 24 evaluation houses, 9 episodes each
-  python benchmarks/agents.py --houses 4 --per-house 3 --navigators pacman   # smoke test
+                                                    # per navigator, 27 for oracle-nav QA
+  python benchmarks/agents.py --houses 4 --per-house 3 --qa-per-house 3 --navigators pacman   # smoke test
 
 Every (house, navigator) uses an environment with the same seed, so all navigators and the
 oracle face the same questions from the same spawns.
@@ -96,6 +97,9 @@ def main(argv=None) -> int:
     ap.add_argument("--per-house", type=int, default=9, help="EQA episodes per house and navigator (default 9)")
     ap.add_argument("--other-per-house", type=int, default=None,
                     help="EQA episodes per house for navigators other than PACMAN (default: --per-house)")
+    ap.add_argument("--qa-per-house", type=int, default=27,
+                    help="EQA episodes per house for QA with oracle navigation and its baselines (default 27: "
+                         "the first 9 are the navigators' episodes; 648 resets, about 2.5 min)")
     ap.add_argument("--evr-per-house", type=int, default=9, help="EVR episodes per house (default 9)")
     ap.add_argument("--navigators", default=",".join(agents.NAVIGATORS))
     ap.add_argument("--split", default="test", choices=["test", "val"],
@@ -134,7 +138,7 @@ def main(argv=None) -> int:
         m = _Multi([("qa", qa), ("blind", blind)])
         env = _env("eqa", f, s)
         try:
-            for k in range(args.per_house):
+            for k in range(args.qa_per_house):
                 try:
                     r = run_episode(env, None, m, spawn_steps=SPAWNS[k % 3])
                 except (SpawnError, PlanningError):

@@ -182,7 +182,11 @@ class Pipeline:
 
     # ---- training -------------------------------------------------------------------
     def train(self, name: str, out, epochs: int | None = None, dagger_rounds: int = 0,
-              dagger_houses: int = 20, dagger_beta: float = 0.3) -> dict:
+              dagger_houses: int = 20, dagger_beta: float = 0.3, init_seed: int | None = None) -> dict:
+        """Train ``name`` into ``out``. ``init_seed`` (default: the pipeline's seed) fixes the
+        model's initial weights and batch order only, so other initialisations of one recipe
+        train on the same simulator data (the pipeline's ``seed`` draws that data too)."""
+        seed = self.seed if init_seed is None else int(init_seed)
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
         kind, arch = registry.MODELS[name]
@@ -197,22 +201,22 @@ class Pipeline:
         if kind != "navigator":
             key = "category" if kind == "evr" else "answer"
             labels = sorted({ep[key] for ep in train.episodes})
-        torch.manual_seed(self.seed)
+        torch.manual_seed(seed)
         model = registry.build(name, words=words, labels=labels, train_houses=self.n_train,
-                               seed=self.seed, encoder_frozen=True)
+                               seed=seed, encoder_frozen=True)
         model.encoder.load_state_dict(self.encoder(enc))
         model.config["pretraining"] = enc
         epochs = epochs or EPOCHS[kind]
         t0 = time.time()
         resume = out / f"{name}.resume.pt"
         if kind == "navigator":
-            phase = train_navigator(model, train, val, epochs=epochs, seed=self.seed,
+            phase = train_navigator(model, train, val, epochs=epochs, seed=seed,
                                     resume_path=resume, log=self.log)
             history = list(phase)
             for r in range(dagger_rounds):  # DAgger: aggregate the learner's own states
                 train = train.merged(self.dagger(model, name, r, dagger_houses, dagger_beta))
                 self.log(f"DAgger round {r + 1}: {len(train)} episodes")
-                phase = train_navigator(model, train, val, epochs=max(epochs // 2, 1), seed=self.seed + r + 1,
+                phase = train_navigator(model, train, val, epochs=max(epochs // 2, 1), seed=seed + r + 1,
                                         resume_path=out / f"{name}.dagger{r}.resume.pt", log=self.log)
                 history += [dict(h, dagger_round=r + 1) for h in phase]
             # the weights kept: the best epoch of the last phase (each phase keeps its best)
@@ -221,7 +225,7 @@ class Pipeline:
             val_metrics.update(epoch=kept["epoch"], dagger_round=dagger_rounds)
         else:  # answerers also learn from target views on more training houses
             train = train.merged(self.views(task, "train", cached))
-            history = train_answerer(model, train, val, epochs=epochs, seed=self.seed,
+            history = train_answerer(model, train, val, epochs=epochs, seed=seed,
                                      resume_path=resume, log=self.log)
             val_metrics = {"val_acc": accuracy(model, val.episodes, val.feats)}
         model.eval()
