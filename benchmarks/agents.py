@@ -99,7 +99,7 @@ def main(argv=None) -> int:
                     help="EQA episodes per house for navigators other than PACMAN (default: --per-house)")
     ap.add_argument("--qa-per-house", type=int, default=27,
                     help="EQA episodes per house for QA with oracle navigation and its baselines (default 27: "
-                         "the first 9 are the navigators' episodes; 648 resets, about 2.5 min)")
+                         "with N ≤ 27 the first N a house are the same episodes; 648 resets, about 2.5 min)")
     ap.add_argument("--evr-per-house", type=int, default=9, help="EVR episodes per house (default 9)")
     ap.add_argument("--navigators", default=",".join(agents.NAVIGATORS))
     ap.add_argument("--split", default="test", choices=["test", "val"],

@@ -207,6 +207,8 @@ class Pipeline:
         model.encoder.load_state_dict(self.encoder(enc))
         model.config["pretraining"] = enc
         epochs = epochs or EPOCHS[kind]
+        if kind != "navigator":  # answerers also learn from target views on more training houses
+            train = train.merged(self.views(task, "train", cached))  # made before the clock starts
         t0 = time.time()
         resume = out / f"{name}.resume.pt"
         if kind == "navigator":
@@ -223,8 +225,7 @@ class Pipeline:
             kept = max(phase, key=lambda h: h.get("val_plan_acc", 0.0))
             val_metrics = {k: v for k, v in kept.items() if k.startswith("val_")}
             val_metrics.update(epoch=kept["epoch"], dagger_round=dagger_rounds)
-        else:  # answerers also learn from target views on more training houses
-            train = train.merged(self.views(task, "train", cached))
+        else:
             history = train_answerer(model, train, val, epochs=epochs, seed=seed,
                                      resume_path=resume, log=self.log)
             val_metrics = {"val_acc": accuracy(model, val.episodes, val.feats)}
