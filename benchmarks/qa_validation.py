@@ -30,39 +30,29 @@ import torch
 from tqdm import tqdm
 
 from mjembodied.agents import registry
-from mjembodied.agents.answerers import NUM_FRAMES, frame_rows
+from mjembodied.agents.answerers import frame_rows
 from mjembodied.agents.training import simdata
+from mjembodied.agents.training.data import FrameKeeper
+from mjembodied.agents.training.pipeline import EPISODES, SPLIT_ID
 from mjembodied.agents.training.stats import wilson
 from mjembodied.env.questions import AnswerPrior
 
 FIELDS = ("question", "answer", "question_type", "house")
 
 
-class _Frames:
-    """The frame cache :func:`simdata.oracle_episodes` fills (in memory)."""
-
-    def __init__(self):
-        self.frames = []
-
-    def add(self, frames, given=None) -> range:
-        start = len(self.frames)
-        self.frames += list(frames)
-        return range(start, len(self.frames))
-
-
-def draw(houses: int, streams, prior: AnswerPrior, per_house: int = 12) -> dict:
-    """Fresh oracle episodes: their last ``NUM_FRAMES`` frames ``(E, 5, H, W, 3)`` and fields."""
+def draw(houses: int, streams, prior: AnswerPrior) -> dict:
+    """Fresh oracle episodes, made as the pipeline makes its validation episodes but for the
+    stream seed: their last 5 frames ``(E, 5, H, W, 3)`` and fields."""
     frames, meta = [], defaultdict(list)
     for seed in tqdm(simdata.split_seeds("val", houses), desc="validation episodes", unit="house"):
         folder = simdata.house_folders([seed])
         for s in streams:
-            cache = _Frames()
-            eps = simdata.oracle_episodes("eqa", folder, cache, np.random.default_rng([s, 3, 1, seed]),
-                                          spawns=(10, 30, 50), per_house=per_house, noise=0.1, prior=prior,
-                                          log=lambda *a: None)
+            keep = FrameKeeper()
+            eps = simdata.oracle_episodes("eqa", folder, keep, np.random.default_rng([s, 3, SPLIT_ID["val"], seed]),
+                                          **EPISODES["eqa"], prior=prior, log=lambda *a: None)
+            kept = keep.frames() if eps else None
             for ep in eps:
-                rows = [ep["start"] + i for i in frame_rows(ep["length"])]
-                frames.append(np.stack([cache.frames[r] for r in rows]))
+                frames.append(kept[[ep["start"] + i for i in frame_rows(ep["length"])]])
                 for k in FIELDS:
                     meta[k].append(str(ep[k]))
                 meta["stream"].append(s)

@@ -72,6 +72,23 @@ def concat(sets) -> EpisodeSet:
     return EpisodeSet({k: torch.cat([s.feats[k] for s in sets]) for k in kinds}, episodes)
 
 
+class FrameKeeper:
+    """A :class:`FeatureCache` stand-in for :func:`simdata.oracle_episodes` that keeps the raw
+    uint8 frames in memory and computes no features (``given``, a policy's, is ignored)."""
+
+    def __init__(self):
+        self.chunks, self.count = [], 0
+
+    def add(self, frames, given=None) -> range:
+        self.chunks.append(np.asarray(frames, np.uint8))
+        start, self.count = self.count, self.count + len(frames)
+        return range(start, self.count)
+
+    def frames(self) -> np.ndarray:
+        """Every frame added, ``(F, H, W, 3)`` uint8, in row order."""
+        return np.concatenate(self.chunks)
+
+
 class FeatureCache:
     """Encodes frames with frozen encoders and appends their flat features, one row a frame.
 

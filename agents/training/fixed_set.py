@@ -26,17 +26,9 @@ def _collect(task, per_house, spawn, seed, first=False):
 
     from ..answerers import frame_rows
     from . import simdata
+    from .data import FrameKeeper
 
-    class _Keep:  # a FeatureCache stand-in that keeps the frames themselves
-        def __init__(self):
-            self.frames = []
-
-        def add(self, frames, given=None):  # given: a policy's features (none here)
-            start = sum(len(f) for f in self.frames)
-            self.frames.append(np.asarray(frames, np.uint8))
-            return range(start, start + len(frames))
-
-    keep = _Keep()
+    keep = FrameKeeper()
     prior = None
     if task == "eqa":
         from .. import registry
@@ -44,7 +36,7 @@ def _collect(task, per_house, spawn, seed, first=False):
         prior = AnswerPrior.from_json(registry.load("qa").metrics["balancing_prior"])
     eps = simdata.oracle_episodes(task, [house_path(h) for h in HOUSES], keep, np.random.default_rng(seed),
                                   spawns=(spawn,), per_house=per_house, prior=prior, log=lambda *a: None)
-    frames = np.concatenate(keep.frames)
+    frames = keep.frames()
     read = np.stack([frames[[e["start"] + i for i in frame_rows(e["length"], first)]] for e in eps])
     return eps, frames, read
 
