@@ -48,7 +48,8 @@ class TargetAttention(nn.Module):
         self.register_buffer("grid", torch.stack([xs.reshape(-1), ys.reshape(-1)], 1), persistent=False)
         self.out_dim = dim + 4
 
-    def forward(self, feats: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
+    def forward(self, feats: torch.Tensor, q: torch.Tensor, with_scores: bool = False):
+        """→ ``(B, dim + 4)``; with ``with_scores`` also the cell scores ``(B, h·w)``."""
         channels, h, w = self.shape
         cells = feats.reshape(-1, channels, h * w).transpose(1, 2)  # (B, N, C)
         values = self.cell_fc(cells)
@@ -56,8 +57,9 @@ class TargetAttention(nn.Module):
         att = torch.softmax(scores, 1)
         pooled = torch.einsum("bn,bnd->bd", att, torch.relu(values))
         where = att @ self.grid
-        return torch.cat([pooled, where, scores.max(1, keepdim=True).values,
-                          torch.logsumexp(scores, 1, keepdim=True)], 1)
+        out = torch.cat([pooled, where, scores.max(1, keepdim=True).values,
+                         torch.logsumexp(scores, 1, keepdim=True)], 1)
+        return (out, scores) if with_scores else out
 
 
 class Navigator(EmbodiedModel):
@@ -76,6 +78,10 @@ class Navigator(EmbodiedModel):
         q = self.question.out_dim
         self.look = TargetAttention(self.encoder.out_shape, q)
         img += self.look.out_dim
+        # look_aux > 0: training also teaches the look's cell scores where the target is
+        # (nav_bc.look_loss); its bias turns scores into per-cell detection logits
+        if config.get("look_aux", 0) > 0:
+            self.look_bias = nn.Parameter(torch.zeros(1))
         if self.memory == "none":
             self.react = nn.Sequential(nn.Linear(img + q, hid), nn.ReLU(), nn.Linear(hid, len(ACTIONS)))
             return
@@ -86,11 +92,14 @@ class Navigator(EmbodiedModel):
         self.controller = nn.Sequential(nn.Linear(img + 32 + hid, 64), nn.ReLU(), nn.Linear(64, 2))
 
     # ---- pieces over per-frame features (used by training on cached features) ----------
-    def image(self, feats: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
+    def image(self, feats: torch.Tensor, q: torch.Tensor, with_scores: bool = False):
         """Flat encoder features ``(B, D)`` and question encodings ``(B, Q)`` → image
         embedding ``(B, img_dim + look.out_dim)``: a global embedding and where in the view
-        the questioned object is (:class:`TargetAttention`)."""
-        return torch.cat([self.img_fc(feats), self.look(feats, q)], 1)
+        the questioned object is (:class:`TargetAttention`; with ``with_scores`` also its
+        cell scores ``(B, h·w)``)."""
+        look, scores = self.look(feats, q, with_scores=True)
+        img = torch.cat([self.img_fc(feats), look], 1)
+        return (img, scores) if with_scores else img
 
     def planner_step(self, img, q, prev_action, hidden):
         """One planner step for a batch: → (action logits ``(B, 4)``, new hidden).

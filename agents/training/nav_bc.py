@@ -53,6 +53,22 @@ def planner_targets(actions: list[int], labels: list[int] | None = None):
     return steps, ctrl
 
 
+def cell_targets(cells: list, frames, n_cells: int) -> torch.Tensor:
+    """Per-cell detection targets ``(len(frames), n_cells)`` in [0, 1] of an episode's
+    ``frames`` from its ``target_cells`` (per frame ``[cell, coverage 0–255]`` pairs, see
+    :func:`~mjembodied.agents.training.simdata.target_cells`): a cell counts fully from
+    :data:`FULL_COVER` of its pixels on, proportionally below."""
+    out = torch.zeros(len(frames), n_cells)
+    for i, t in enumerate(frames):
+        for c, cover in cells[t]:
+            out[i, c] = min(1.0, cover / 255 / FULL_COVER)
+    return out
+
+
+FULL_COVER = 0.25  # share of a cell's pixels from which it counts as fully on the target
+LOOK_POS_WEIGHT = 4.0  # target cells are ~5 % of all: weight them up in the look loss
+
+
 def _reactive_targets(actions, labels=None):
     labels = actions if labels is None else labels
     return [(t, START, labels[t]) for t in range(len(actions))], []
@@ -68,10 +84,17 @@ class _Batcher:
         self.model, self.eps, self.feats = model, episodes, feats
         targets = _reactive_targets if model.memory == "none" else planner_targets
         self.targets = [targets(ep["actions"], ep.get("labels")) for ep in episodes]
-        self.steps, self.ctrl = [], []
+        self.look_aux = float(model.config.get("look_aux", 0.0))
+        if self.look_aux > 0 and any("target_cells" not in ep for ep in episodes):
+            raise ValueError("look_aux needs episodes that record target_cells "
+                             "(simdata.oracle_episodes(..., target_cells=GRID))")
+        n_cells = model.look.shape[1] * model.look.shape[2]
+        self.steps, self.ctrl, self.cells = [], [], []
         for (steps, ctrl), ep in zip(self.targets, episodes):
             t, pa, a = (torch.tensor(c, dtype=torch.long).reshape(-1) for c in zip(*steps))
             self.steps.append((t + ep["start"], pa, a))  # (frame row, previous action, target)
+            if self.look_aux > 0:  # where the target is in each planner step's frame
+                self.cells.append(cell_targets(ep["target_cells"], t.tolist(), n_cells))
             if ctrl:  # (frame row, planner step, repeat) of each controller decision
                 f, p, y = (torch.tensor(c, dtype=torch.long) for c in zip(*ctrl))
                 self.ctrl.append((f + ep["start"], p, y))
@@ -90,12 +113,16 @@ class _Batcher:
         target = torch.full((B, P), -100, dtype=torch.long)
         prev[rows, cols], target[rows, cols] = prev_real, target_real
         q = m.question(m.words.encode_batch([ep["question"] for ep in eps]))
-        real = m.image(self.feats[frame].float(), q[rows])
+        real, scores = m.image(self.feats[frame].float(), q[rows], with_scores=True)
         img = real.new_zeros(B, P, real.shape[1]).index_put((rows, cols), real)
         logits, hs = m.planner_sequence(img, q, prev)
         l_plan = F.cross_entropy(logits.reshape(-1, 4), target.reshape(-1), weight=weights, ignore_index=-100)
         valid = target != -100
         stats = {"plan_correct": int(((logits.argmax(-1) == target) & valid).sum()), "plan_n": int(valid.sum())}
+        if self.look_aux > 0:
+            l_look = look_loss(m, scores, torch.cat([self.cells[i] for i in idx]))
+            stats.update(look_loss=float(l_look.detach()) * len(rows), look_n=len(rows))
+            l_plan = l_plan + self.look_aux * l_look
         ctrl = [(b, c) for b, c in enumerate(self.ctrl[i] for i in idx) if c is not None]
         if not ctrl:
             return l_plan, stats
@@ -105,6 +132,13 @@ class _Batcher:
         l_ctrl = F.cross_entropy(c_logits, ry)
         stats.update(ctrl_correct=int((c_logits.argmax(1) == ry).sum()), ctrl_n=len(ry))
         return l_plan + l_ctrl, stats
+
+
+def look_loss(model, scores: torch.Tensor, cells: torch.Tensor) -> torch.Tensor:
+    """Binary cross-entropy of the look's cell scores (+ its bias) as per-cell detection
+    logits against the targets' cell coverage (:func:`cell_targets`)."""
+    pos_weight = torch.tensor(LOOK_POS_WEIGHT)
+    return F.binary_cross_entropy_with_logits(scores + model.look_bias, cells, pos_weight=pos_weight)
 
 
 def action_weights(batcher) -> torch.Tensor:
@@ -158,4 +192,6 @@ def _accuracies(agg, prefix):
     out = {f"{prefix}_plan_acc": agg.get("plan_correct", 0) / max(agg.get("plan_n", 0), 1)}
     if agg.get("ctrl_n"):
         out[f"{prefix}_ctrl_acc"] = agg["ctrl_correct"] / agg["ctrl_n"]
+    if agg.get("look_n"):
+        out[f"{prefix}_look_loss"] = agg["look_loss"] / agg["look_n"]
     return out

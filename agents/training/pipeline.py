@@ -34,7 +34,7 @@ from mjembodied.render.scene_io import write_atomic
 from .. import registry
 from ..answerers import NUM_FRAMES
 from ..checkpoint import save_checkpoint, state_digest
-from ..encoders import cached_kind, split_feature_kind
+from ..encoders import ENCODERS, cached_kind, split_feature_kind
 from ..vocab import Vocab
 from . import simdata
 from .answer_sl import accuracy, train_answerer
@@ -145,20 +145,23 @@ class Pipeline:
     def _load(self, paths, kind: str, last: int | None = None, first: bool = False) -> EpisodeSet:
         return load_shards(paths, kind, self.encoder(kind), workers=self.workers, last=last, first=first)
 
-    def episode_shards(self, task: str, split: str) -> list[Path]:
+    def episode_shards(self, task: str, split: str, cells: int = 0) -> list[Path]:
         """Per-house shards of oracle episodes of ``task`` on ``split`` houses (frames;
-        generated on first use under ``<task>_<split>/``)."""
+        generated on first use under ``<task>_<split>/``); ``cells=G``: the episodes also
+        record where the target is in each frame on a G × G grid (other shards: the same
+        episodes and frames)."""
         spec = EPISODES[task]
+        extra = {"target_cells": cells} if cells else {}
         return self._build("oracle_episodes", task, split, f"{task}_{split}", self.seeds(split), [3],
                            spawns=spec["spawns"], per_house=spec["per_house"], noise=spec["noise"],
-                           prior=self.prior() if task == "eqa" else None)
+                           prior=self.prior() if task == "eqa" else None, **extra)
 
     def episodes(self, task: str, split: str, kind: str, last: int | None = None,
-                 first: bool = False) -> EpisodeSet:
+                 first: bool = False, cells: int = 0) -> EpisodeSet:
         """Oracle episodes of ``task`` on ``split`` houses with ``kind`` features (of each
         episode's ``last`` frames only, if given, and its first with ``first``: all an
-        answerer reads)."""
-        return self._load(self.episode_shards(task, split), kind, last, first)
+        answerer reads; ``cells``: see :meth:`episode_shards`)."""
+        return self._load(self.episode_shards(task, split, cells), kind, last, first)
 
     def view_shards(self, task: str, split: str) -> list[Path]:
         """Per-house shards of target-view answering examples (:func:`simdata.target_views`)
@@ -171,21 +174,27 @@ class Pipeline:
     def views(self, task: str, split: str, kind: str) -> EpisodeSet:
         return self._load(self.view_shards(task, split), kind)
 
-    def dagger(self, model, name: str, round_: int, houses: int, beta: float) -> EpisodeSet:
-        """Episodes driven by ``model`` on training houses with closed-loop oracle labels."""
+    def dagger(self, model, name: str, round_: int, houses: int, beta: float, cells: int = 0) -> EpisodeSet:
+        """Episodes driven by ``model`` on training houses with closed-loop oracle labels
+        (``cells``: see :meth:`episode_shards`)."""
         model.eval()
         digest = state_digest(model)[:10]
+        extra = {"target_cells": cells} if cells else {}
         paths = self._build("oracle_episodes", "eqa", "train", f"dagger_{name}_{round_}_{digest}",
                             self.seeds("train", houses), [5, round_], spawns=EPISODES["eqa"]["spawns"],
-                            per_house=EPISODES["eqa"]["per_house"], policy=model, beta=beta, prior=self.prior())
+                            per_house=EPISODES["eqa"]["per_house"], policy=model, beta=beta, prior=self.prior(),
+                            **extra)
         return self._load(paths, feature_kind(model))
 
     # ---- training -------------------------------------------------------------------
     def train(self, name: str, out, epochs: int | None = None, dagger_rounds: int = 0,
-              dagger_houses: int = 20, dagger_beta: float = 0.3, init_seed: int | None = None) -> dict:
+              dagger_houses: int = 20, dagger_beta: float = 0.3, init_seed: int | None = None,
+              look_aux: float = 0.0) -> dict:
         """Train ``name`` into ``out``. ``init_seed`` (default: the pipeline's seed) fixes the
         model's initial weights and batch order only, so other initialisations of one recipe
-        train on the same simulator data (the pipeline's ``seed`` draws that data too)."""
+        train on the same simulator data (the pipeline's ``seed`` draws that data too).
+        ``look_aux`` (navigators): weight of the loss that teaches the navigator's look where
+        the target is in each frame (its episodes then record that, from segmentation)."""
         seed = self.seed if init_seed is None else int(init_seed)
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
@@ -195,15 +204,20 @@ class Pipeline:
         last = None if kind == "navigator" else NUM_FRAMES
         first = bool(arch.get("first_frame"))  # EVR: the spawn view defines the target
         cached = cached_kind(enc, arch.get("tune"))  # the maps before the fine-tuned blocks, if any
-        train, val = self.episodes(task, "train", cached, last, first), self.episodes(task, "val", cached, last, first)
+        if look_aux and kind != "navigator":
+            raise ValueError(f"look_aux trains a navigator's look; {name!r} is a {kind} model")
+        cells = ENCODERS[arch["encoder"]].out_shape[1] if look_aux else 0
+        train = self.episodes(task, "train", cached, last, first, cells)
+        val = self.episodes(task, "val", cached, last, first, cells)
         words = Vocab.for_words(ep["question"] for ep in train.episodes).tokens
         labels = None
         if kind != "navigator":
             key = "category" if kind == "evr" else "answer"
             labels = sorted({ep[key] for ep in train.episodes})
         torch.manual_seed(seed)
+        extra = {"look_aux": float(look_aux)} if look_aux else {}
         model = registry.build(name, words=words, labels=labels, train_houses=self.n_train,
-                               seed=seed, encoder_frozen=True)
+                               seed=seed, encoder_frozen=True, **extra)
         model.encoder.load_state_dict(self.encoder(enc))
         model.config["pretraining"] = enc
         epochs = epochs or EPOCHS[kind]
@@ -216,7 +230,7 @@ class Pipeline:
                                     resume_path=resume, log=self.log)
             history = list(phase)
             for r in range(dagger_rounds):  # DAgger: aggregate the learner's own states
-                train = train.merged(self.dagger(model, name, r, dagger_houses, dagger_beta))
+                train = train.merged(self.dagger(model, name, r, dagger_houses, dagger_beta, cells))
                 self.log(f"DAgger round {r + 1}: {len(train)} episodes")
                 phase = train_navigator(model, train, val, epochs=max(epochs // 2, 1), seed=seed + r + 1,
                                         resume_path=out / f"{name}.dagger{r}.resume.pt", log=self.log)

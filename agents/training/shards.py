@@ -91,8 +91,11 @@ def _last_rows(episodes, last: int | None, first: bool = False):
         keep = every if len(every) <= last + first else every[:1] * first + every[-last:]
         at = [r - ep["start"] for r in keep]  # positions in the episode: per-frame fields follow
         labels = ep.get("labels", ep["actions"])
-        out.append(dict(ep, start=len(rows), length=len(keep), actions=[ep["actions"][i] for i in at],
-                        labels=[labels[i] for i in at]))
+        cut = dict(ep, start=len(rows), length=len(keep), actions=[ep["actions"][i] for i in at],
+                   labels=[labels[i] for i in at])
+        if "target_cells" in ep:
+            cut["target_cells"] = [ep["target_cells"][i] for i in at]
+        out.append(cut)
         rows += keep
     return rows, out
 

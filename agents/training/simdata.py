@@ -157,7 +157,7 @@ def answer_prior(folders):
     return AnswerPrior.from_houses([HouseInfo.load(f) for f in folders])
 
 
-def _env(task: str, folder, seed: int, spawn: int, prior=None):
+def _env(task: str, folder, seed: int, spawn: int, prior=None, segmentation: bool = False):
     import warnings
 
     import mjembodied
@@ -165,6 +165,8 @@ def _env(task: str, folder, seed: int, spawn: int, prior=None):
     if load is None:
         from mjembodied.env import load
     kwargs = {"answer_prior": prior} if task == "eqa" and prior is not None else {}
+    if segmentation:
+        kwargs["segmentation"] = True
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         return load(task, house=str(folder), seed=seed, spawn_steps=spawn, **kwargs)
@@ -172,7 +174,7 @@ def _env(task: str, folder, seed: int, spawn: int, prior=None):
 
 def oracle_episodes(task: str, folders, cache, rng: np.random.Generator, spawns=(10, 30, 50),
                     per_house: int = 12, noise: float = 0.0, policy=None, max_steps: int = 100,
-                    prior=None, beta: float = 0.0, log=print) -> list[dict]:
+                    prior=None, beta: float = 0.0, target_cells: int = 0, log=print) -> list[dict]:
     """Run ``per_house`` episodes of ``task`` (``eqa`` / ``evr``) in each house (spawn
     distances cycling through ``spawns``) with the closed-loop oracle — the shortest plan is
     re-computed from the robot's actual pose at every step, so controller drift never
@@ -184,17 +186,19 @@ def oracle_episodes(task: str, folders, cache, rng: np.random.Generator, spawns=
     the oracle's (recovery data); ``policy``: a navigator whose own actions are executed
     instead (DAgger; with probability ``beta`` a step follows the oracle instead, and an
     episode lasts at most 2 × spawn + 10 actions); the oracle's action is always recorded
-    as the label.
+    as the label. ``target_cells=G``: also record where the targets are in each frame, from
+    the segmentation render (:func:`target_cells`, a G × G grid; 0: not recorded).
 
     Each episode dict: ``start``/``length`` (feature rows of the frame before each action),
     ``actions`` (executed action ids, last = stop), ``labels`` (oracle action per frame),
     ``question``, ``answer``, ``question_type``, ``category`` (the target's), ``target``,
     ``house``, ``spawn_steps``, ``d_0``/``d_T`` (geodesic m); EVR adds ``target_box`` (the
-    target's box in the first view, the task's observation)."""
+    target's box in the first view, the task's observation); with ``target_cells``,
+    ``target_cells`` (per frame, the ``[cell, coverage]`` pairs of :func:`target_cells`)."""
     episodes, failures = [], 0
     for folder in tqdm(list(folders), desc=f"{task} episodes", unit="house", leave=False):
         try:
-            env = _env(task, folder, int(rng.integers(2 ** 31)), spawns[0], prior)
+            env = _env(task, folder, int(rng.integers(2 ** 31)), spawns[0], prior, segmentation=target_cells > 0)
         except Exception as exc:  # a house the task cannot use (no question, no target)
             failures += 1
             log(f"skipping house {folder}: {type(exc).__name__}: {exc}")
@@ -203,7 +207,7 @@ def oracle_episodes(task: str, folders, cache, rng: np.random.Generator, spawns=
             for k in range(per_house):
                 spawn = int(spawns[k % len(spawns)])
                 limit = max_steps if policy is None else min(max_steps, 2 * spawn + 10)
-                ep = _rollout(env, spawn, rng, noise, policy, limit, beta)
+                ep = _rollout(env, spawn, rng, noise, policy, limit, beta, target_cells)
                 if ep is None:
                     failures += 1
                     continue
@@ -218,7 +222,7 @@ def oracle_episodes(task: str, folders, cache, rng: np.random.Generator, spawns=
     return episodes
 
 
-def _rollout(env, spawn: int, rng, noise: float, policy, max_steps: int, beta: float = 0.0):
+def _rollout(env, spawn: int, rng, noise: float, policy, max_steps: int, beta: float = 0.0, grid: int = 0):
     from mjembodied.nav.planner import PlanningError
 
     STOP = 3
@@ -230,8 +234,9 @@ def _rollout(env, spawn: int, rng, noise: float, policy, max_steps: int, beta: f
         return None
     ep = task.episode
     state = policy.initial_state(ep.question or "") if policy is not None else None
-    frames, actions, labels, feats, plan, idx = [], [], [], [], None, 0
+    frames, actions, labels, feats, cells, plan, idx = [], [], [], [], [], None, 0
     d0 = task.distance(ts.observation["pose"])
+    gids = _target_geoms(env, ep.targets) if grid else None
     while True:
         frame, pose = ts.observation["rgb"], np.asarray(ts.observation["pose"], float)
         if plan is None or idx >= len(plan.actions) or not _close(pose, plan.poses[idx]):
@@ -253,6 +258,8 @@ def _rollout(env, spawn: int, rng, noise: float, policy, max_steps: int, beta: f
         if len(actions) + 1 >= max_steps:
             act = STOP
         frames.append(frame)
+        if grid:
+            cells.append(target_cells(ts.observation["segmentation"], gids, grid))
         actions.append(int(act))
         labels.append(label)
         ts = env.step({"move": int(act)})
@@ -264,11 +271,30 @@ def _rollout(env, spawn: int, rng, noise: float, policy, max_steps: int, beta: f
            "answer": ep.answer, "question_type": ep.question_type or task.name,
            "category": target.category, "target": target.id, "spawn_steps": spawn,
            "d_0": d0, "d_T": task.distance(ts.observation["pose"])}
+    if grid:
+        out["target_cells"] = cells
     if feats:  # the policy's encoder features of its frames, cached as they are
         out["features"] = torch.cat(feats).half()
     if "target_box" in ep.info:  # EVR: the target's box in the first view
         out["target_box"] = [float(v) for v in ep.info["target_box"]]
     return out
+
+
+def _target_geoms(env, targets) -> np.ndarray:
+    model = env.physics.model.ptr
+    ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, g) for obj in targets for g in obj.geoms]
+    return np.asarray([g for g in ids if g >= 0], dtype=np.int64)
+
+
+def target_cells(seg: np.ndarray, geoms: np.ndarray, grid: int) -> list:
+    """Where the target geoms ``geoms`` are in a segmentation frame ``seg`` (geom ids, H × W):
+    ``[[cell, coverage], ...]`` over a ``grid`` × ``grid`` partition of the frame (cell =
+    row · grid + column, coverage = round(255 · the share of the cell's pixels), only
+    cells with coverage > 0) — the encoder's last map is such a grid."""
+    mask = torch.from_numpy(np.isin(np.asarray(seg), geoms).astype(np.float32))[None, None]
+    share = torch.nn.functional.adaptive_avg_pool2d(mask, grid).flatten()
+    cover = torch.round(share * 255).to(torch.int64)
+    return [[int(c), int(cover[c])] for c in torch.nonzero(cover).flatten().tolist()]
 
 
 def _close(pose, planned, tol_xy: float = 0.08, tol_yaw: float = math.radians(8)) -> bool:

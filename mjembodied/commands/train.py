@@ -47,6 +47,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--dagger-rounds", type=int, default=0,
                         help="navigators: DAgger rounds after behaviour cloning (default 0)")
     parser.add_argument("--dagger-houses", type=int, default=20, help="training houses per DAgger round")
+    parser.add_argument("--look-aux", type=float, default=0.0,
+                        help="navigators: weight of an auxiliary loss teaching the look where the target "
+                             "is in each frame, from segmentation renders of the episodes (default 0: off)")
     parser.add_argument("--seed", type=int, default=0, help="seed for every random choice")
     parser.add_argument("--init-seed", type=int, default=None,
                         help="seed of the model's initial weights and batch order only (default: --seed); "
@@ -75,7 +78,7 @@ def run(args) -> int:
                     pretrain_houses=args.pretrain_houses,
                     view_houses=args.view_houses, color=not args.plain_encoder, workers=args.workers)
     result = pipe.train(args.model, args.out, epochs=args.epochs, dagger_rounds=args.dagger_rounds,
-                        dagger_houses=args.dagger_houses, init_seed=args.init_seed)
+                        dagger_houses=args.dagger_houses, init_seed=args.init_seed, look_aux=args.look_aux)
     result["args"] = {k: v for k, v in vars(args).items() if not k.startswith("_")}
     write_json(f"{args.out}/train.json", result)
     print(f"wrote {result['checkpoint']}  ({', '.join(f'{k}={v:.3f}' for k, v in result['val'].items())})")

@@ -97,7 +97,8 @@ class Renderer:
         impl.enable_segmentation_rendering()
         seg = impl.render()
         impl.disable_segmentation_rendering()
-        return np.where(seg[..., 1] == mujoco.mjtObj.mjOBJ_GEOM, seg[..., 0], -1).astype(np.int32)
+        # int(): comparing with the enum object itself goes element by element in Python (30 ms)
+        return np.where(seg[..., 1] == int(mujoco.mjtObj.mjOBJ_GEOM), seg[..., 0], -1).astype(np.int32)
 
     def call_in_context(self, fn, *args):
         """Run ``fn(*args, mjr_context)`` with this renderer's GL context current."""

@@ -132,3 +132,46 @@ def test_target_views_look_at_the_target(folder):
             assert x0 - 0.01 <= xs.min() / 224 and (xs.max() + 1) / 224 <= x1 + 0.01
             assert y0 - 0.01 <= ys.min() / 224 and (ys.max() + 1) / 224 <= y1 + 0.01
     assert np.concatenate(keep.frames).shape[1:] == (224, 224, 3)
+
+
+def test_target_cells_partition_the_frame():
+    seg = np.full((224, 224), -1, np.int32)
+    seg[:112, 112:] = 7  # the target fills the top-right quarter
+    seg[200:, :10] = 8   # another geom
+    cells = dict(map(tuple, simdata.target_cells(seg, np.array([7]), 2)))
+    assert cells == {1: 255}
+    cells = dict(map(tuple, simdata.target_cells(seg, np.array([7, 8]), 2)))
+    assert cells[1] == 255 and cells[2] == round(255 * 24 * 10 / 112 ** 2) and 0 not in cells
+
+
+def test_target_cells_record_the_target_and_teach_the_look(folder):
+    """Episodes with target cells are the same episodes (same frames) as without; the
+    oracle's last view shows the target; a navigator's look learns from them."""
+    from mjembodied.agents.training.data import FrameKeeper
+
+    kept, eps = [], []
+    for grid in (0, 10):
+        keep = FrameKeeper()
+        eps.append(simdata.oracle_episodes("eqa", [folder], keep, np.random.default_rng(5), spawns=(6,),
+                                           per_house=3, noise=0.1, target_cells=grid, log=lambda *a: None))
+        kept.append(keep.frames())
+    assert np.array_equal(kept[0], kept[1]) and [e["actions"] for e in eps[0]] == [e["actions"] for e in eps[1]]
+    assert "target_cells" not in eps[0][0]
+    for ep in eps[1]:
+        assert len(ep["target_cells"]) == ep["length"]
+        assert all(0 <= c < 100 and 0 < v <= 255 for cells in ep["target_cells"] for c, v in cells)
+        assert ep["target_cells"][-1]  # in view at the oracle's stop
+
+    torch.manual_seed(0)
+    enc = agents.build("pacman", words=["<pad>", "<unk>"]).encoder.state_dict()
+    cache = FeatureCache.from_state_dicts({"eqa_cnn": enc})
+    cache.add(kept[1])
+    data = EpisodeSet(cache.tensors(), eps[1])
+    words = Vocab.for_words(e["question"] for e in eps[1]).tokens
+    nav = agents.build("pacman", words=words, look_aux=1.0)
+    nav.encoder.load_state_dict(enc)
+    hist = train_navigator(nav, data, epochs=4, log=lambda *a: None)
+    assert hist[-1]["train_look_loss"] < hist[0]["train_look_loss"]
+    plain = EpisodeSet(data.feats, eps[0])
+    with pytest.raises(ValueError, match="target_cells"):
+        train_navigator(agents.build("pacman", words=words, look_aux=1.0), plain, epochs=1, log=lambda *a: None)
