@@ -233,13 +233,13 @@ def _markdown(res) -> str:
         acc = " / ".join(f"{100 * x['qa']['accuracy']:.1f} [{100 * x['qa']['ci'][0]:.0f}–{100 * x['qa']['ci'][1]:.0f}]" for x in r)
         lines.append(f"| {name} (clean) | {cell('d_T')} | {cell('d_delta')} | {cell('d_min')} | {acc} % | "
                      f"{' / '.join(str(x['n']) for x in r)} | {stops} |")
-    lines += ["", "| answering (oracle navigation; QA: last 5 frames, EVR: first + last 4 and the target box) | accuracy [95 % CI] |",
-              "|---|---|"]
-    for key, label in (("qa_oracle_nav", "QA model"), ("qa_question_only", "question-only baseline (LSTM)"),
-                       ("answer_prior", "answer prior (most frequent training answer per question)"),
-                       ("evr", "EVR model (category of the target)")):
-        if key in rows:
-            lines.append(f"| {label} | {_pct(rows[key])} |")
+    answering = [f"| {label} | {_pct(rows[key])} |" for key, label in (
+        ("qa_oracle_nav", "QA model"), ("qa_question_only", "question-only baseline (LSTM)"),
+        ("answer_prior", "answer prior (most frequent training answer per question)"),
+        ("evr", "EVR model (category of the target)")) if rows.get(key, {}).get("n")]  # skipped parts: none
+    if answering:
+        lines += ["", "| answering (oracle navigation; QA: last 5 frames, EVR: first + last 4 and the target box) "
+                  "| accuracy [95 % CI] |", "|---|---|"] + answering
     if res.get("qa_by_type"):
         lines += ["", "QA (oracle nav) by question type: " + ", ".join(f"{t}: {_pct(a)}" for t, a in res["qa_by_type"].items())]
     seeds = [h.split("-")[0] for h in res["houses"]]  # folder names start with the house seed

@@ -1,5 +1,5 @@
-"""MuJoCo off-screen render cost: ms/frame at 128², 224², 448², shadows/MSAA on and off,
-for the GL backend in use, plus the cost of one runtime texture upload.
+"""MuJoCo off-screen render cost: ms/frame at 128², 224², 448², shadows/MSAA on and off, and
+segmentation, for the GL backend in use, plus the cost of one runtime texture upload.
 
     python benchmarks/render.py [--house DIR] [--frames 60] [--out results.json]
 
@@ -25,11 +25,12 @@ from mjembodied.render import Renderer, set_texture, texture_names
 from mjembodied.render.textures import texture_slice
 
 SIZES = (128, 224, 448)
-SETTINGS = {  # name: (shadowsize, offsamples)
-    "plain": (0, 0),
-    "shadow 1024": (1024, 0),
-    "MSAA 4x": (0, 4),
-    "shadow 4096 + MSAA 4x": (4096, 4),
+SETTINGS = {  # name: (shadowsize, offsamples, render mode)
+    "plain": (0, 0, "rgb"),
+    "shadow 1024": (1024, 0, "rgb"),
+    "MSAA 4x": (0, 4, "rgb"),
+    "shadow 4096 + MSAA 4x": (4096, 4, "rgb"),
+    "segmentation (geom ids)": (0, 0, "segmentation"),
 }
 
 
@@ -69,12 +70,12 @@ def build_room(root: Path, n_objects: int = 40, seed: int = 0) -> Path:
     return root / "room.xml"
 
 
-def time_frames(model, data, camera, size: int, frames: int) -> float:
+def time_frames(model, data, camera, size: int, frames: int, mode: str = "rgb") -> float:
     with Renderer(model, size, size) as r:
-        r.render(data, camera)  # warm-up: shader compile, texture upload
+        r.render(data, camera, mode=mode)  # warm-up: shader compile, texture upload
         t0 = time.perf_counter()
         for _ in range(frames):
-            r.render(data, camera)
+            r.render(data, camera, mode=mode)
         return (time.perf_counter() - t0) / frames * 1e3
 
 
@@ -113,7 +114,7 @@ def main() -> None:
     print(f"backend {results['backend']}: {results['scene']}, {results['geoms']} geoms, "
           f"{results['triangles']} mesh triangles, {args.frames} frames per cell\n")
     print(f"{'setting':<24}" + "".join(f"{s}²".rjust(10) for s in SIZES) + "   (ms/frame)")
-    for label, (shadowsize, samples) in SETTINGS.items():
+    for label, (shadowsize, samples, mode) in SETTINGS.items():
         row = {}
         for size in SIZES:
             model = base.__copy__()
@@ -123,7 +124,7 @@ def main() -> None:
                 model.light_castshadow[:] = 0
             data = mujoco.MjData(model)
             mujoco.mj_forward(model, data)
-            row[size] = time_frames(model, data, camera, size, args.frames)
+            row[size] = time_frames(model, data, camera, size, args.frames, mode)
         results["ms_per_frame"][label] = row
         print(f"{label:<24}" + "".join(f"{row[s]:10.2f}" for s in SIZES))
     model = base.__copy__()
