@@ -53,6 +53,10 @@ def planner_targets(actions: list[int], labels: list[int] | None = None):
     return steps, ctrl
 
 
+FULL_COVER = 0.25  # share of a cell's pixels from which it counts as fully on the target
+LOOK_POS_WEIGHT = 4.0  # target cells are ~5 % of all: weight them up in the look loss
+
+
 def cell_targets(cells: list, frames, n_cells: int) -> torch.Tensor:
     """Per-cell detection targets ``(len(frames), n_cells)`` in [0, 1] of an episode's
     ``frames`` from its ``target_cells`` (per frame ``[cell, coverage 0–255]`` pairs, see
@@ -63,10 +67,6 @@ def cell_targets(cells: list, frames, n_cells: int) -> torch.Tensor:
         for c, cover in cells[t]:
             out[i, c] = min(1.0, cover / 255 / FULL_COVER)
     return out
-
-
-FULL_COVER = 0.25  # share of a cell's pixels from which it counts as fully on the target
-LOOK_POS_WEIGHT = 4.0  # target cells are ~5 % of all: weight them up in the look loss
 
 
 def _reactive_targets(actions, labels=None):
