@@ -175,22 +175,42 @@ class Navigator(EmbodiedModel):
         return {"q": q, "hidden": None, "prev": START, "repeats": 0, "steps": 0}
 
     @torch.no_grad()
-    def act(self, observation, state: dict):
+    def act(self, observation, state: dict, sample=None, temperature: float = 1.0):
         """One environment step → (action index in ``ACTIONS``, new state); the state's
-        ``features`` are the encoder's flat features ``(1, D)`` of this observation."""
+        ``features`` are the encoder's flat features ``(1, D)`` of this observation.
+
+        ``sample`` (a ``numpy.random.Generator``): draw each decision from the policy's
+        softmax (of the logits over ``temperature``) instead of taking the argmax
+        (closed-loop RL); the state's ``decisions``
+        record this step's decisions in order: ``("ctrl", repeat, log-prob)`` (the
+        controller, after a forward) and / or ``("plan", previous action, action,
+        log-prob)`` (the planner)."""
         if state is None or "q" not in state:
             raise ValueError("call initial_state(question) first and pass its state to act()")
         self.eval()
         feats = self.encode(frame_of(observation))
         img = self.image(feats, state["q"])
-        state = dict(state, steps=state["steps"] + 1, features=feats)
+        state = dict(state, steps=state["steps"] + 1, features=feats, decisions=[])
         if self.memory != "none" and 0 < state["repeats"] < MAX_FORWARD:
-            keep = self.controller_logits(img, torch.tensor([FORWARD]),
-                                          self.planner_output(state["hidden"])).argmax(1).item()
+            logit = self.controller_logits(img, torch.tensor([FORWARD]), self.planner_output(state["hidden"]))
+            keep, logp = _choose(logit / temperature, sample)
+            state["decisions"].append(("ctrl", keep, logp))
             if keep == 1:
                 state["repeats"] += 1
                 return FORWARD, state
         logit, hidden = self.planner_step(img, state["q"], torch.tensor([state["prev"]]), state["hidden"])
-        action = int(logit.argmax(1).item())
+        action, logp = _choose(logit / temperature, sample)
+        state["decisions"].append(("plan", state["prev"], action, logp))
         state.update(hidden=hidden, prev=action, repeats=1 if action == FORWARD else 0)
         return action, state
+
+
+def _choose(logit: torch.Tensor, sample) -> tuple[int, float]:
+    """(choice, its log-probability) from logits ``(1, n)``: the argmax, or a draw with the
+    generator ``sample``."""
+    logp = torch.log_softmax(logit[0].double(), 0)
+    if sample is None:
+        choice = int(logp.argmax())
+    else:
+        choice = int(sample.choice(len(logp), p=logp.exp().numpy() / float(logp.exp().sum())))
+    return choice, float(logp[choice])

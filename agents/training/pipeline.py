@@ -33,13 +33,14 @@ from mjembodied.render.scene_io import write_atomic
 
 from .. import registry
 from ..answerers import NUM_FRAMES
-from ..checkpoint import save_checkpoint, state_digest
+from ..checkpoint import load_checkpoint, save_checkpoint, state_digest
 from ..encoders import ENCODERS, cached_kind, split_feature_kind
 from ..vocab import Vocab
 from . import simdata
 from .answer_sl import accuracy, train_answerer
 from .data import EpisodeSet, feature_kind
 from .nav_bc import train_navigator
+from .nav_rl import finetune
 from .pretrain import PRETRAIN_VERSION, pretrain_encoder
 from .shards import build_shards, load_shards
 
@@ -142,8 +143,10 @@ class Pipeline:
         return build_shards(fn, task, seeds, self.dir / name, [self.seed, *stream, SPLIT_ID[split]],
                             kwargs, workers=self.workers, desc=name, version=DATA_VERSION[task])
 
-    def _load(self, paths, kind: str, last: int | None = None, first: bool = False) -> EpisodeSet:
-        return load_shards(paths, kind, self.encoder(kind), workers=self.workers, last=last, first=first)
+    def _load(self, paths, kind: str, last: int | None = None, first: bool = False,
+              encoder_state: dict | None = None) -> EpisodeSet:
+        state = self.encoder(kind) if encoder_state is None else encoder_state
+        return load_shards(paths, kind, state, workers=self.workers, last=last, first=first)
 
     def episode_shards(self, task: str, split: str, cells: int = 0) -> list[Path]:
         """Per-house shards of oracle episodes of ``task`` on ``split`` houses (frames;
@@ -157,11 +160,12 @@ class Pipeline:
                            prior=self.prior() if task == "eqa" else None, **extra)
 
     def episodes(self, task: str, split: str, kind: str, last: int | None = None,
-                 first: bool = False, cells: int = 0) -> EpisodeSet:
+                 first: bool = False, cells: int = 0, encoder_state: dict | None = None) -> EpisodeSet:
         """Oracle episodes of ``task`` on ``split`` houses with ``kind`` features (of each
         episode's ``last`` frames only, if given, and its first with ``first``: all an
-        answerer reads; ``cells``: see :meth:`episode_shards`)."""
-        return self._load(self.episode_shards(task, split, cells), kind, last, first)
+        answerer reads; ``cells``: see :meth:`episode_shards`; ``encoder_state``: another
+        encoder's weights than the pipeline's pre-trained one)."""
+        return self._load(self.episode_shards(task, split, cells), kind, last, first, encoder_state)
 
     def view_shards(self, task: str, split: str) -> list[Path]:
         """Per-house shards of target-view answering examples (:func:`simdata.target_views`)
@@ -189,12 +193,15 @@ class Pipeline:
     # ---- training -------------------------------------------------------------------
     def train(self, name: str, out, epochs: int | None = None, dagger_rounds: int = 0,
               dagger_houses: int = 20, dagger_beta: float = 0.3, init_seed: int | None = None,
-              look_aux: float = 0.0) -> dict:
+              look_aux: float = 0.0, rl_iterations: int = 0, init=None) -> dict:
         """Train ``name`` into ``out``. ``init_seed`` (default: the pipeline's seed) fixes the
         model's initial weights and batch order only, so other initialisations of one recipe
         train on the same simulator data (the pipeline's ``seed`` draws that data too).
         ``look_aux`` (navigators): weight of the loss that teaches the navigator's look where
-        the target is in each frame (its episodes then record that, from segmentation)."""
+        the target is in each frame (its episodes then record that, from segmentation).
+        ``rl_iterations`` (navigators): rounds of closed-loop RL fine-tuning after the
+        cloning (:func:`.nav_rl.finetune`, the QA model's answers in the return); ``init``:
+        a checkpoint of ``name`` to fine-tune instead of cloning from scratch (RL only)."""
         seed = self.seed if init_seed is None else int(init_seed)
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
@@ -206,9 +213,20 @@ class Pipeline:
         cached = cached_kind(enc, arch.get("tune"))  # the maps before the fine-tuned blocks, if any
         if look_aux and kind != "navigator":
             raise ValueError(f"look_aux trains a navigator's look; {name!r} is a {kind} model")
+        if (rl_iterations or init) and kind != "navigator":
+            raise ValueError(f"RL fine-tuning (rl_iterations / init) is for navigators; {name!r} is a {kind} model")
+        if init is not None and not rl_iterations:
+            raise ValueError("init gives a checkpoint to fine-tune with RL: set rl_iterations too")
         cells = ENCODERS[arch["encoder"]].out_shape[1] if look_aux else 0
-        train = self.episodes(task, "train", cached, last, first, cells)
-        val = self.episodes(task, "val", cached, last, first, cells)
+        if init is not None:  # its own encoder's features, not the pipeline's encoder
+            model, init_metrics = load_checkpoint(init, kind="navigator")
+            if model.config["name"] != name:
+                raise ValueError(f"init {init} holds a {model.config['name']!r} model, not {name!r}")
+            if model.config.get("look_aux", 0) > 0:  # its cloning loss reads the target cells
+                cells = ENCODERS[arch["encoder"]].out_shape[1]
+        state = model.encoder.state_dict() if init is not None else None
+        train = self.episodes(task, "train", cached, last, first, cells, state)
+        val = self.episodes(task, "val", cached, last, first, cells, state)
         words = Vocab.for_words(ep["question"] for ep in train.episodes).tokens
         labels = None
         if kind != "navigator":
@@ -216,16 +234,20 @@ class Pipeline:
             labels = sorted({ep[key] for ep in train.episodes})
         torch.manual_seed(seed)
         extra = {"look_aux": float(look_aux)} if look_aux else {}
-        model = registry.build(name, words=words, labels=labels, train_houses=self.n_train,
-                               seed=seed, encoder_frozen=True, **extra)
-        model.encoder.load_state_dict(self.encoder(enc))
-        model.config["pretraining"] = enc
+        if init is None:
+            model = registry.build(name, words=words, labels=labels, train_houses=self.n_train,
+                                   seed=seed, encoder_frozen=True, **extra)
+            model.encoder.load_state_dict(self.encoder(enc))
+            model.config["pretraining"] = enc
         epochs = epochs or EPOCHS[kind]
         if kind != "navigator":  # answerers also learn from target views on more training houses
             train = train.merged(self.views(task, "train", cached))  # made before the clock starts
         t0 = time.time()
         resume = out / f"{name}.resume.pt"
-        if kind == "navigator":
+        if init is not None:  # RL fine-tuning of a finished navigator
+            history = []
+            val_metrics = dict(init_metrics.get("val", {}), init=str(init))
+        elif kind == "navigator":
             phase = train_navigator(model, train, val, epochs=epochs, seed=seed,
                                     resume_path=resume, log=self.log)
             history = list(phase)
@@ -243,6 +265,12 @@ class Pipeline:
             history = train_answerer(model, train, val, epochs=epochs, seed=seed,
                                      resume_path=resume, log=self.log)
             val_metrics = {"val_acc": accuracy(model, val.episodes, val.feats)}
+        if rl_iterations:
+            rl = finetune(model, self.houses("train"), rl_iterations, bc_train=train, seed=seed,
+                          workers=self.workers, prior=self.prior(), resume_path=out / f"{name}.rl.resume.pt",
+                          log=self.log)
+            history += [dict(h, phase="rl") for h in rl]
+            val_metrics["rl_iterations"] = rl_iterations
         model.eval()
         metrics = {"val": val_metrics, "train_episodes": len(train), "val_episodes": len(val),
                    "dagger_rounds": dagger_rounds,

@@ -9,8 +9,9 @@ encoder pre-trained once on class-weighted segmentation + depth + reconstruction
 colour of egocentric views in training houses, then frozen → oracle episodes (and, for
 qa/evr, target views) on training and validation houses (disjoint seeds), one shard per house
 made by --workers processes → per-encoder features of their frames → behaviour cloning with
-optional DAgger rounds (navigators) or supervised training (QA / EVR), keeping the epoch best
-on the validation houses. Writes DIR/<model>.pt (a checkpoint
+optional DAgger rounds and closed-loop RL fine-tuning (navigators; --init fine-tunes a
+finished checkpoint) or supervised training (QA / EVR), keeping the epoch best on the
+validation houses. Writes DIR/<model>.pt (a checkpoint
 `mjembodied.agents.load(name, path=...)` reads) and DIR/train.json (arguments, per-epoch
 history, validation figures). A killed run resumes: finished houses are kept, training
 continues from DIR/<model>.resume.pt. Deterministic under --seed.
@@ -50,6 +51,12 @@ def add_arguments(parser) -> None:
     parser.add_argument("--look-aux", type=float, default=0.0,
                         help="navigators: weight of an auxiliary loss teaching the look where the target "
                              "is in each frame, from segmentation renders of the episodes (default 0: off)")
+    parser.add_argument("--rl-iterations", type=int, default=0,
+                        help="navigators: rounds of closed-loop RL fine-tuning after cloning (PACMAN-RL+Q: "
+                             "return -d_T + 1 for a right QA answer; about 1 min a round on 2 cores; default 0)")
+    parser.add_argument("--init", metavar="CKPT",
+                        help="navigators: fine-tune this checkpoint with --rl-iterations instead of "
+                             "cloning from scratch (e.g. agents/checkpoints/pacman.pt)")
     parser.add_argument("--seed", type=int, default=0, help="seed for every random choice")
     parser.add_argument("--init-seed", type=int, default=None,
                         help="seed of the model's initial weights and batch order only (default: --seed); "
@@ -78,7 +85,8 @@ def run(args) -> int:
                     pretrain_houses=args.pretrain_houses,
                     view_houses=args.view_houses, color=not args.plain_encoder, workers=args.workers)
     result = pipe.train(args.model, args.out, epochs=args.epochs, dagger_rounds=args.dagger_rounds,
-                        dagger_houses=args.dagger_houses, init_seed=args.init_seed, look_aux=args.look_aux)
+                        dagger_houses=args.dagger_houses, init_seed=args.init_seed, look_aux=args.look_aux,
+                        rl_iterations=args.rl_iterations, init=args.init)
     result["args"] = {k: v for k, v in vars(args).items() if not k.startswith("_")}
     write_json(f"{args.out}/train.json", result)
     print(f"wrote {result['checkpoint']}  ({', '.join(f'{k}={v:.3f}' for k, v in result['val'].items())})")
