@@ -89,5 +89,6 @@ def run(args) -> int:
                         rl_iterations=args.rl_iterations, init=args.init)
     result["args"] = {k: v for k, v in vars(args).items() if not k.startswith("_")}
     write_json(f"{args.out}/train.json", result)
-    print(f"wrote {result['checkpoint']}  ({', '.join(f'{k}={v:.3f}' for k, v in result['val'].items())})")
+    shown = (f"{k}={v:.3f}" if isinstance(v, (int, float)) else f"{k}={v}" for k, v in result["val"].items())
+    print(f"wrote {result['checkpoint']}  ({', '.join(shown)})")
     return 0
