@@ -44,7 +44,7 @@ GROUP = 4                 # rollouts per start
 STARTS_PER_HOUSE = 6      # spawns a house per iteration (cycling T-10 / T-30 / T-50)
 QA_BONUS = 1.0            # return for a right answer, in metres of d_T
 NO_STOP_PENALTY = 1.0     # return lost when the step limit ends the rollout
-CLIP, ENTROPY, BC_WEIGHT = 0.2, 0.01, 0.5
+CLIP, ENTROPY, BC_WEIGHT = 0.2, 0.01, 0.2
 TEMPERATURE = 0.5         # sampling temperature of the rollouts (and of the log-probs)
 SPAWNS = (10, 30, 50)
 
@@ -190,7 +190,7 @@ def summary(groups) -> dict:
 
 
 def finetune(model, houses, iterations: int, bc_train=None, houses_per_iter: int = 8,
-             lr: float = 1e-4, epochs: int = 4, batch: int = 48, seed: int = 0, workers: int = 1,
+             lr: float = 3e-4, epochs: int = 4, batch: int = 48, seed: int = 0, workers: int = 1,
              answerer: str | None = "qa", prior=None, max_steps: int = 100, resume_path=None,
              log=print) -> list[dict]:
     """Fine-tune ``model`` (a navigator over a frozen encoder) for ``iterations`` rounds of
