@@ -181,10 +181,9 @@ class Navigator(EmbodiedModel):
 
         ``sample`` (a ``numpy.random.Generator``): draw each decision from the policy's
         softmax (of the logits over ``temperature``) instead of taking the argmax
-        (closed-loop RL); the state's ``decisions``
-        record this step's decisions in order: ``("ctrl", repeat, log-prob)`` (the
-        controller, after a forward) and / or ``("plan", previous action, action,
-        log-prob)`` (the planner)."""
+        (closed-loop RL). The state's ``decisions`` record this step's decisions in order:
+        ``("ctrl", repeat, log-prob)`` (the controller, after a forward) and / or
+        ``("plan", previous action, action, log-prob)`` (the planner)."""
         if state is None or "q" not in state:
             raise ValueError("call initial_state(question) first and pass its state to act()")
         self.eval()
