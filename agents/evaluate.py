@@ -31,9 +31,11 @@ def box_of(answerer, episode) -> dict:
 
 
 def run_episode(env, navigator=None, answerer=None, spawn_steps: int | None = None,
-                max_steps: int = 100) -> dict:
+                max_steps: int = 100, act_kwargs: dict | None = None, on_step=None) -> dict:
     """One episode of ``env`` (a ``mjembodied.load`` environment). ``navigator=None``: oracle
-    navigation (the shortest plan, re-computed from the actual pose every step)."""
+    navigation (the shortest plan, re-computed from the actual pose every step).
+    ``act_kwargs``: extra arguments of the navigator's ``act`` (e.g. ``sample``);
+    ``on_step(state)``: called with the navigator's state after each ``act``."""
     task = env.task
     if spawn_steps is not None:
         task.spawn_steps = int(spawn_steps)
@@ -48,7 +50,9 @@ def run_episode(env, navigator=None, answerer=None, spawn_steps: int | None = No
         if navigator is None:  # closed loop: re-plan from the actual pose (controller drift)
             action = int(task.nav.plan(tuple(ts.observation["pose"]), ep.targets).actions[0])
         else:
-            action, state = navigator.act(ts.observation["rgb"], state)
+            action, state = navigator.act(ts.observation["rgb"], state, **(act_kwargs or {}))
+            if on_step is not None:
+                on_step(state)
         steps += 1
         last = action == STOP or steps >= max_steps
         act = {"move": int(action)}

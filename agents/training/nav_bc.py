@@ -104,18 +104,10 @@ class _Batcher:
     def loss(self, idx, weights):
         m = self.model
         eps, steps = [self.eps[i] for i in idx], [self.steps[i] for i in idx]
-        B, lengths = len(idx), torch.tensor([len(s[0]) for s in steps])
-        P = int(lengths.max())
-        rows = torch.repeat_interleave(torch.arange(B), lengths)  # (b, p) of every real step
-        cols = torch.cat([torch.arange(n) for n in lengths.tolist()])
-        frame, prev_real, target_real = (torch.cat(c) for c in zip(*steps))
-        prev = torch.full((B, P), START, dtype=torch.long)
-        target = torch.full((B, P), -100, dtype=torch.long)
-        prev[rows, cols], target[rows, cols] = prev_real, target_real
         q = m.question(m.words.encode_batch([ep["question"] for ep in eps]))
-        real, scores = m.image(self.feats[frame].float(), q[rows], with_scores=True)
-        img = real.new_zeros(B, P, real.shape[1]).index_put((rows, cols), real)
-        logits, hs = m.planner_sequence(img, q, prev)
+        logits, hs, (rows, cols), scores = planner_pass(m, self.feats, q, [s[:2] for s in steps])
+        target = torch.full(logits.shape[:2], -100, dtype=torch.long)
+        target[rows, cols] = torch.cat([s[2] for s in steps])
         l_plan = F.cross_entropy(logits.reshape(-1, 4), target.reshape(-1), weight=weights, ignore_index=-100)
         valid = target != -100
         stats = {"plan_correct": int(((logits.argmax(-1) == target) & valid).sum()), "plan_n": int(valid.sum())}
@@ -128,10 +120,34 @@ class _Batcher:
             return l_plan, stats
         rb = torch.cat([torch.full_like(c[0], b) for b, c in ctrl])
         rf, rp, ry = (torch.cat([c[k] for _, c in ctrl]) for k in range(3))
-        c_logits = m.controller_logits(m.image(self.feats[rf].float(), q[rb]), torch.full_like(rb, FORWARD), hs[rb, rp])
+        c_logits = controller_pass(m, self.feats, q, hs, rb, rf, rp)
         l_ctrl = F.cross_entropy(c_logits, ry)
         stats.update(ctrl_correct=int((c_logits.argmax(1) == ry).sum()), ctrl_n=len(ry))
         return l_plan + l_ctrl, stats
+
+
+def planner_pass(model, feats, q, steps):
+    """The teacher-forced planner over a batch of episodes' planner steps: ``steps`` per
+    episode a (feature rows, previous actions) pair of long tensors; ``feats`` the flat
+    features those rows index, ``q`` the episodes' question encodings ``(B, Q)`` → (logits
+    ``(B, P, 4)`` padded to the longest episode, planner outputs ``(B, P, ·)``, the
+    ``(rows, cols)`` of the real steps in step order, the look's cell scores of those)."""
+    B, lengths = len(steps), torch.tensor([len(s[0]) for s in steps])
+    P = int(lengths.max())
+    rows = torch.repeat_interleave(torch.arange(B), lengths)  # (b, p) of every real step
+    cols = torch.cat([torch.arange(n) for n in lengths.tolist()])
+    prev = torch.full((B, P), START, dtype=torch.long)
+    prev[rows, cols] = torch.cat([s[1] for s in steps])
+    real, scores = model.image(feats[torch.cat([s[0] for s in steps])].float(), q[rows], with_scores=True)
+    img = real.new_zeros(B, P, real.shape[1]).index_put((rows, cols), real)
+    logits, hs = model.planner_sequence(img, q, prev)
+    return logits, hs, (rows, cols), scores
+
+
+def controller_pass(model, feats, q, hs, b, rows, steps) -> torch.Tensor:
+    """Controller logits ``(n, 2)`` at feature ``rows`` of episodes ``b``, each continuing
+    the forward of planner step ``steps`` (indices into :func:`planner_pass`'s ``hs``)."""
+    return model.controller_logits(model.image(feats[rows].float(), q[b]), torch.full_like(b, FORWARD), hs[b, steps])
 
 
 def look_loss(model, scores: torch.Tensor, cells: torch.Tensor) -> torch.Tensor:

@@ -31,14 +31,11 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from mjembodied.episode.window import keep_window
 from mjembodied.nav.world import SpawnError
 from mjembodied.render.scene_io import write_atomic
 
-from ..answerers import NUM_FRAMES
-from ..frames import as_frames
-from ..navigators import FORWARD, START, STOP
-from .nav_bc import _Batcher, action_weights
+from ..evaluate import run_episode
+from .nav_bc import _Batcher, action_weights, controller_pass, planner_pass
 
 GROUP = 4                 # rollouts per start
 STARTS_PER_HOUSE = 6      # spawns a house per iteration (cycling T-10 / T-30 / T-50)
@@ -49,20 +46,15 @@ TEMPERATURE = 0.5         # sampling temperature of the rollouts (and of the log
 SPAWNS = (10, 30, 50)
 
 
-def rollout(env, ts, policy, rng: np.random.Generator, answerer=None, max_steps: int = 100) -> dict:
-    """One episode of ``env`` from its reset time step ``ts``, driven by ``policy`` sampling
-    with ``rng``: its features, decisions, outcome (``d_0``, ``d_T``, ``stopped``,
-    ``correct``) and return. ``plan``: ``(frame, previous action, action, log-prob)`` per
-    planner step; ``ctrl``: ``(frame, planner step, repeat, log-prob)`` per controller
-    decision (the planner step whose forward it continues)."""
-    task, ep = env.task, env.task.episode
-    question = ep.question or ""
-    state = policy.initial_state(question)
-    d0 = task.distance(ts.observation["pose"])
-    feats, plan, ctrl, frames = [], [], [], []
-    while True:
-        frames = keep_window(frames, ts.observation["rgb"], NUM_FRAMES)
-        action, state = policy.act(ts.observation["rgb"], state, sample=rng, temperature=TEMPERATURE)
+def rollout(env, policy, rng: np.random.Generator, answerer=None, max_steps: int = 100) -> dict:
+    """One episode of ``env`` (reset here, by :func:`~mjembodied.agents.evaluate.run_episode`)
+    driven by ``policy`` sampling with ``rng``: its features, decisions, outcome (``d_0``,
+    ``d_T``, ``stopped``, ``correct``) and return. ``plan``: ``(frame, previous action,
+    action, log-prob)`` per planner step; ``ctrl``: ``(frame, planner step, repeat,
+    log-prob)`` per controller decision (the planner step whose forward it continues)."""
+    feats, plan, ctrl = [], [], []
+
+    def record(state):
         t = len(feats)
         feats.append(state["features"])
         for kind, *rest in state["decisions"]:
@@ -70,18 +62,13 @@ def rollout(env, ts, policy, rng: np.random.Generator, answerer=None, max_steps:
                 plan.append((t, *rest))
             else:
                 ctrl.append((t, len(plan) - 1, *rest))
-        last = action == STOP or len(feats) >= max_steps
-        ts = env.step({"move": int(action)})
-        if last or ts.last():
-            break
-    correct = None
-    if answerer is not None:
-        correct = answerer.answer(torch.cat([as_frames(f) for f in frames]), question) == ep.answer
-    dT, stopped = task.distance(ts.observation["pose"]), action == STOP
-    ret = -dT + QA_BONUS * bool(correct) - NO_STOP_PENALTY * (not stopped)
-    return {"feats": torch.cat(feats).half(), "question": question, "plan": plan, "ctrl": ctrl,
-            "d_0": d0, "d_T": dT, "stopped": stopped, "correct": correct, "return": ret,
-            "spawn_steps": task.spawn_steps}
+    r = run_episode(env, policy, answerer, max_steps=max_steps, on_step=record,
+                    act_kwargs={"sample": rng, "temperature": TEMPERATURE})
+    correct = r["correct"] if answerer is not None else None
+    ret = -r["d_T"] + QA_BONUS * bool(correct) - NO_STOP_PENALTY * (not r["stopped"])
+    return {"feats": torch.cat(feats).half(), "question": r["question"], "plan": plan, "ctrl": ctrl,
+            "d_0": r["d_0"], "d_T": r["d_T"], "stopped": r["stopped"], "correct": correct, "return": ret,
+            "spawn_steps": r["spawn_steps"]}
 
 
 _WORKER_MODELS: dict = {}
@@ -108,10 +95,9 @@ def _house_rollouts(job: dict) -> list[list[dict]]:
             for _ in range(job["group"]):
                 env.random_state.set_state(start)  # the same spawn and question each time
                 try:
-                    ts = env.reset()
+                    group.append(rollout(env, policy, rng, answerer, job["max_steps"]))
                 except SpawnError:  # no target this far away in this house
                     break
-                group.append(rollout(env, ts, policy, rng, answerer, job["max_steps"]))
             if len(group) == job["group"]:
                 groups.append(group)
     finally:
@@ -131,40 +117,31 @@ def advantages(groups: list[list[dict]]) -> list[float]:
 
 
 def decision_logps(model, rollouts: list[dict]):
-    """Log-probabilities and entropies (with gradients) of every recorded decision →
-    ``(logp, old logp, rollout index, entropy)`` tensors over all decisions."""
-    B = len(rollouts)
+    """Log-probabilities and entropies (with gradients) of every recorded decision, by the
+    cloning's teacher-forced passes → ``(logp, old logp, rollout index, entropy)`` tensors
+    over all decisions (planner steps, then controller decisions)."""
     offsets = np.cumsum([0] + [len(r["feats"]) for r in rollouts])
-    feats = torch.cat([r["feats"] for r in rollouts]).float()
+    feats = torch.cat([r["feats"] for r in rollouts])
     q = model.question(model.words.encode_batch([r["question"] for r in rollouts]))
     plans = [torch.tensor([p[:3] for p in r["plan"]], dtype=torch.long).reshape(-1, 3) for r in rollouts]
-    lengths = torch.tensor([len(p) for p in plans])
-    rows = torch.repeat_interleave(torch.arange(B), lengths)
-    cols = torch.cat([torch.arange(n) for n in lengths.tolist()])
-    frame = torch.cat([p[:, 0] + int(o) for p, o in zip(plans, offsets)])
-    img = model.image(feats[frame], q[rows])
-    P = int(lengths.max())
-    img_pad = img.new_zeros(B, P, img.shape[1]).index_put((rows, cols), img)
-    prev = torch.full((B, P), START, dtype=torch.long)
-    prev[rows, cols] = torch.cat([p[:, 1] for p in plans])
-    logits, hs = model.planner_sequence(img_pad, q, prev)
-    lp_all = torch.log_softmax(logits[rows, cols] / TEMPERATURE, 1)
-    chosen = torch.cat([p[:, 2] for p in plans])
-    logp, ent = [lp_all.gather(1, chosen[:, None])[:, 0]], [-(lp_all.exp() * lp_all).sum(1)]
-    old = [torch.tensor([p[3] for r in rollouts for p in r["plan"]])]
-    owner = [rows]
+    logits, hs, (rows, cols), _ = planner_pass(model, feats, q, [(p[:, 0] + int(o), p[:, 1])
+                                                                   for p, o in zip(plans, offsets)])
+    parts = [(logits[rows, cols], torch.cat([p[:, 2] for p in plans]),
+              [p[3] for r in rollouts for p in r["plan"]], rows)]
     ctrl = [(b, c) for b, r in enumerate(rollouts) for c in r["ctrl"]]
     if ctrl and hs is not None:
         cb = torch.tensor([b for b, _ in ctrl])
         ct = torch.tensor([c[0] + int(offsets[b]) for b, c in ctrl])
-        cs = torch.tensor([c[1] for _, c in ctrl])
-        c_logits = model.controller_logits(model.image(feats[ct], q[cb]), torch.full_like(cb, FORWARD), hs[cb, cs])
-        lc = torch.log_softmax(c_logits / TEMPERATURE, 1)
-        logp.append(lc.gather(1, torch.tensor([c[2] for _, c in ctrl])[:, None])[:, 0])
-        ent.append(-(lc.exp() * lc).sum(1))
-        old.append(torch.tensor([c[3] for _, c in ctrl]))
-        owner.append(cb)
-    return torch.cat(logp), torch.cat(old).float(), torch.cat(owner), torch.cat(ent)
+        c_logits = controller_pass(model, feats, q, hs, cb, ct, torch.tensor([c[1] for _, c in ctrl]))
+        parts.append((c_logits, torch.tensor([c[2] for _, c in ctrl]), [c[3] for _, c in ctrl], cb))
+    logp, old, owner, ent = [], [], [], []
+    for lg, chosen, lp_old, who in parts:
+        lp = torch.log_softmax(lg / TEMPERATURE, 1)
+        logp.append(lp.gather(1, chosen[:, None])[:, 0])
+        ent.append(-(lp.exp() * lp).sum(1))
+        old.append(torch.tensor(lp_old, dtype=torch.float32))
+        owner.append(who)
+    return torch.cat(logp), torch.cat(old), torch.cat(owner), torch.cat(ent)
 
 
 def ppo_loss(model, rollouts: list[dict], adv: list[float]) -> torch.Tensor:
