@@ -27,20 +27,21 @@ def mean_d0(seeds, forward: float, turn: float, per_house: int) -> dict:
     from mjembodied.nav.world import SpawnError
     out = {n: [] for n in SPAWNS}
     for seed in seeds:
-        for n in SPAWNS:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                env = mjembodied.load("eqa", house=house_path(seed), seed=seed, spawn_steps=n,
-                                      forward_step=forward, turn_degrees=turn, image_size=32)
-            try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            env = mjembodied.load("eqa", house=house_path(seed), seed=seed, forward_step=forward,
+                                  turn_degrees=turn, image_size=32)
+        try:
+            for n in SPAWNS:
+                env.task.spawn_steps = n
                 for _ in range(per_house):
                     try:
                         ts = env.reset()
                     except SpawnError:
                         continue
                     out[n].append(env.task.distance(ts.observation["pose"]))
-            finally:
-                env.close()
+        finally:
+            env.close()
     return out
 
 
