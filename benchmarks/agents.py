@@ -108,12 +108,16 @@ def main(argv=None) -> int:
     ap.add_argument("--checkpoints", metavar="DIR",
                     help="load DIR/<model>.pt where it exists (e.g. the output of `mjembodied train`) "
                          "instead of the shipped checkpoint")
+    ap.add_argument("--spawns", default=",".join(map(str, SPAWNS)),
+                    help="navigators' spawn distances N, in oracle actions (default 10,30,50; 7,15,29 start "
+                         "as far as the paper's T-10 / T-30 / T-50, see benchmarks/spawn_geometry.py)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--out", help="folder for agents_benchmark.json / .md")
     ap.add_argument("--merge", nargs="+", metavar="JSON",
                     help="only combine the tables of earlier runs (agents_benchmark.json files)")
     args = ap.parse_args(argv)
+    spawns = tuple(int(v) for v in args.spawns.split(","))
     if args.merge:
         return _merge(args.merge, args.out)
     torch.set_num_threads(args.threads)
@@ -160,8 +164,8 @@ def main(argv=None) -> int:
         recs_n = []
         for f, s in tqdm(list(zip(folders, seeds)), desc=name, unit="house"):
             per = args.per_house if name == "pacman" or args.other_per_house is None else args.other_per_house
-            recs_n += _episodes("eqa", f, s, per, SPAWNS, nav, [("qa", qa)])
-        results["rows"][name] = {f"T-{sp}": _nav_row([r for r in recs_n if r["spawn_steps"] == sp]) for sp in SPAWNS}
+            recs_n += _episodes("eqa", f, s, per, spawns, nav, [("qa", qa)])
+        results["rows"][name] = {f"T-{sp}": _nav_row([r for r in recs_n if r["spawn_steps"] == sp]) for sp in spawns}
     # --- EVR (oracle navigation from the EVR spawn)
     recs_e = []
     for f, s in tqdm(list(zip(folders, seeds)) if "evr" not in skip else [], desc="evr", unit="house"):
@@ -186,6 +190,9 @@ def _merge(paths, out) -> int:
     for r in runs:
         if r["houses"] != res["houses"]:
             raise SystemExit(f"cannot merge runs over different houses: {r['houses'][:3]}.. vs {res['houses'][:3]}..")
+        if r["settings"].get("spawns", "10,30,50") != runs[0]["settings"].get("spawns", "10,30,50"):
+            raise SystemExit("cannot merge runs with different --spawns: "
+                             f"{r['settings'].get('spawns')} vs {runs[0]['settings'].get('spawns')}")
         res["rows"].update({k: v for k, v in r["rows"].items() if not (isinstance(v, dict) and v.get("n") == 0)})
         res["qa_by_type"].update(r.get("qa_by_type") or {})
         res["seconds"] += r["seconds"]
@@ -220,12 +227,12 @@ def _pct(a):
 
 def _markdown(res) -> str:
     rows = res["rows"]
-    lines = ["| navigator | d_T (m) T-10 / T-30 / T-50 | d_Δ (m) | d_min (m) | QA accuracy | n | stop rate |",
+    navs = [name for name in agents.NAVIGATORS if name in rows]
+    spawns = " / ".join(rows[navs[0]]) if navs else "T-10 / T-30 / T-50"
+    lines = [f"| navigator | d_T (m) {spawns} | d_Δ (m) | d_min (m) | QA accuracy | n | stop rate |",
              "|---|---|---|---|---|---|---|"]
-    for name in agents.NAVIGATORS:
-        if name not in rows:
-            continue
-        r = [rows[name][f"T-{s}"] for s in SPAWNS]
+    for name in navs:
+        r = list(rows[name].values())
 
         def cell(key):
             return " / ".join(f"{x[key][0]:.2f}±{x[key][1]:.2f}" for x in r)

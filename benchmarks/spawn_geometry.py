@@ -21,18 +21,18 @@ PAPER_D0 = (1.15, 2.88, 5.68)
 SPAWNS = (10, 30, 50)
 
 
-def mean_d0(seeds, forward: float, turn: float, per_house: int) -> dict:
+def mean_d0(seeds, forward: float, turn: float, per_house: int, spawns=SPAWNS) -> dict:
     import mjembodied
     from mjembodied.houses import path as house_path
     from mjembodied.nav.world import SpawnError
-    out = {n: [] for n in SPAWNS}
+    out = {n: [] for n in spawns}
     for seed in seeds:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             env = mjembodied.load("eqa", house=house_path(seed), seed=seed, forward_step=forward,
                                   turn_degrees=turn, image_size=32)
         try:
-            for n in SPAWNS:
+            for n in spawns:
                 env.task.spawn_steps = n
                 for _ in range(per_house):
                     try:
@@ -51,17 +51,23 @@ def main(argv=None) -> int:
     ap.add_argument("--per-house", type=int, default=4, help="spawns per house and distance (default 4)")
     ap.add_argument("--lattice", action="append", metavar="FORWARD_M,TURN_DEG",
                     help="a lattice to measure (repeatable; default 0.25,30 0.25,9 0.1,9)")
+    ap.add_argument("--spawns", default=",".join(map(str, SPAWNS)),
+                    help="comma list of spawn distances N (actions) to measure (default 10,30,50); "
+                         "e.g. 5,6,7,14,15,16,28,29,30 to find the N whose d_0 matches the paper's")
     args = ap.parse_args(argv)
+    spawns = tuple(int(v) for v in args.spawns.split(","))
     lattices = [tuple(float(v) for v in s.split(",")) for s in (args.lattice or ["0.25,30", "0.25,9", "0.1,9"])]
     seeds = range(10000, 10000 + args.houses)
     t0 = time.time()
-    print("| forward (m) | turn (°) | d_0 T₋10 / T₋30 / T₋50 (m) | spawns |")
+    names = " / ".join(f"T₋{n}" for n in spawns)
+    print(f"| forward (m) | turn (°) | d_0 {names} (m) | spawns |")
     print("|---|---|---|---|")
     for forward, turn in lattices:
-        d = mean_d0(seeds, forward, turn, args.per_house)
-        print(f"| {forward:g} | {turn:g} | " + " / ".join(f"{np.mean(d[n]):.2f}" for n in SPAWNS)
-              + " | " + " / ".join(str(len(d[n])) for n in SPAWNS) + " |", flush=True)
-    print("| paper (EQA-v1, Table 1 d_T + d_Δ) | | " + " / ".join(f"{v:.2f}" for v in PAPER_D0) + " | |")
+        d = mean_d0(seeds, forward, turn, args.per_house, spawns)
+        print(f"| {forward:g} | {turn:g} | " + " / ".join(f"{np.mean(d[n]):.2f}" for n in spawns)
+              + " | " + " / ".join(str(len(d[n])) for n in spawns) + " |", flush=True)
+    print("| paper (EQA-v1, Table 1 d_T + d_Δ), T₋10 / T₋30 / T₋50 | | "
+          + " / ".join(f"{v:.2f}" for v in PAPER_D0) + " | |")
     print(f"\n{args.houses} houses (seeds {seeds[0]}–{seeds[-1]}), {time.time() - t0:.0f} s")
     return 0
 
