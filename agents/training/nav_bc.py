@@ -10,6 +10,7 @@ action at that frame.
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 import torch.nn.functional as F
 
@@ -66,6 +67,27 @@ def cell_targets(cells: list, frames, n_cells: int) -> torch.Tensor:
     for i, t in enumerate(frames):
         for c, cover in cells[t]:
             out[i, c] = min(1.0, cover / 255 / FULL_COVER)
+    return out
+
+
+def suffix_crops(episodes: list[dict], per_episode: int, seed: int) -> list[dict]:
+    """``per_episode`` copies of each episode cut to start at a later frame, drawn uniformly
+    (at least one action before the stop is kept). A suffix of an oracle / DAgger episode is
+    an episode from a nearer spawn with the same per-frame oracle labels, so a planner with
+    memory learns to stop where the target is rather than after the episode lengths of the
+    T₋10 / T₋30 / T₋50 spawns it was trained on. Deterministic under ``seed``."""
+    rng, out = np.random.default_rng([int(seed), 7919]), []
+    for ep in episodes:
+        n = len(ep["actions"])
+        for _ in range(per_episode if n >= 3 else 0):
+            k = int(rng.integers(1, n - 1))
+            crop = dict(ep, actions=ep["actions"][k:], start=ep["start"] + k, length=ep["length"] - k,
+                        spawn_steps=None, crop=k)
+            if "labels" in ep:
+                crop["labels"] = ep["labels"][k:]
+            if "target_cells" in ep:
+                crop["target_cells"] = ep["target_cells"][k:]
+            out.append(crop)
     return out
 
 
@@ -169,10 +191,12 @@ def action_weights(batcher) -> torch.Tensor:
 def train_navigator(model, train, val=None, epochs: int = 30, batch: int = 16, lr: float = 1e-3,
                     seed: int = 0, resume_path=None, log=print):
     """Behaviour-clone ``model`` (a :class:`~mjembodied.agents.Navigator` with a pre-trained,
-    frozen encoder) on the :class:`EpisodeSet` ``train``; returns the history."""
+    frozen encoder) on the :class:`EpisodeSet` ``train`` (plus its config's ``crop_starts``
+    :func:`suffix_crops` of each episode); returns the history."""
     kind = feature_kind(model)
     model.freeze_encoder()
-    tr = _Batcher(model, train.episodes, train.feats[kind])
+    crops = suffix_crops(train.episodes, int(model.config.get("crop_starts", 0)), seed)
+    tr = _Batcher(model, train.episodes + crops, train.feats[kind])
     weights = action_weights(tr)
     params = [p for p in model.parameters() if p.requires_grad]
     opt = torch.optim.Adam(params, lr=lr)

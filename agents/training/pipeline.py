@@ -193,12 +193,14 @@ class Pipeline:
     # ---- training -------------------------------------------------------------------
     def train(self, name: str, out, epochs: int | None = None, dagger_rounds: int = 0,
               dagger_houses: int = 20, dagger_beta: float = 0.3, init_seed: int | None = None,
-              look_aux: float = 0.0, rl_iterations: int = 0, init=None) -> dict:
+              look_aux: float = 0.0, rl_iterations: int = 0, init=None, crop_starts: int = 0) -> dict:
         """Train ``name`` into ``out``. ``init_seed`` (default: the pipeline's seed) fixes the
         model's initial weights and batch order only, so other initialisations of one recipe
         train on the same simulator data (the pipeline's ``seed`` draws that data too).
         ``look_aux`` (navigators): weight of the loss that teaches the navigator's look where
         the target is in each frame (its episodes then record that, from segmentation).
+        ``crop_starts`` (navigators): that many extra copies of each cloning episode, cut to
+        start at a random later frame (:func:`.nav_bc.suffix_crops`).
         ``rl_iterations`` (navigators): rounds of closed-loop RL fine-tuning after the
         cloning (:func:`.nav_rl.finetune`, the QA model's answers in the return); ``init``:
         a checkpoint of ``name`` to fine-tune instead of cloning from scratch (RL only)."""
@@ -213,6 +215,12 @@ class Pipeline:
         cached = cached_kind(enc, arch.get("tune"))  # the maps before the fine-tuned blocks, if any
         if look_aux and kind != "navigator":
             raise ValueError(f"look_aux trains a navigator's look; {name!r} is a {kind} model")
+        if crop_starts and kind != "navigator":
+            raise ValueError(f"crop_starts crops navigation episodes; {name!r} is a {kind} model")
+        if crop_starts < 0:
+            raise ValueError(f"crop_starts must be ≥ 0, got {crop_starts}")
+        if crop_starts and init is not None:
+            raise ValueError("crop_starts shapes behaviour cloning from scratch; RL fine-tuning (init) does not clone")
         if (rl_iterations or init) and kind != "navigator":
             raise ValueError(f"RL fine-tuning (rl_iterations / init) is for navigators; {name!r} is a {kind} model")
         if init is not None and not rl_iterations:
@@ -234,6 +242,8 @@ class Pipeline:
             labels = sorted({ep[key] for ep in train.episodes})
         torch.manual_seed(seed)
         extra = {"look_aux": float(look_aux)} if look_aux else {}
+        if crop_starts:
+            extra["crop_starts"] = int(crop_starts)
         if init is None:
             model = registry.build(name, words=words, labels=labels, train_houses=self.n_train,
                                    seed=seed, encoder_frozen=True, **extra)

@@ -51,6 +51,10 @@ def add_arguments(parser) -> None:
     parser.add_argument("--look-aux", type=float, default=0.0,
                         help="navigators: weight of an auxiliary loss teaching the look where the target "
                              "is in each frame, from segmentation renders of the episodes (default 0: off)")
+    parser.add_argument("--crop-starts", type=int, default=0, metavar="K",
+                        help="navigators: K extra copies of each cloning episode cut to start at a random "
+                             "later frame, a nearer spawn, so the planner learns to stop at the target rather "
+                             "than after the T-10/30/50 episode lengths (default 0: off)")
     parser.add_argument("--rl-iterations", type=int, default=0,
                         help="navigators: rounds of closed-loop RL fine-tuning after cloning (PACMAN-RL+Q: "
                              "return -d_T + 1 for a right QA answer; about 1 min a round on 2 cores; default 0)")
@@ -86,7 +90,7 @@ def run(args) -> int:
                     view_houses=args.view_houses, color=not args.plain_encoder, workers=args.workers)
     result = pipe.train(args.model, args.out, epochs=args.epochs, dagger_rounds=args.dagger_rounds,
                         dagger_houses=args.dagger_houses, init_seed=args.init_seed, look_aux=args.look_aux,
-                        rl_iterations=args.rl_iterations, init=args.init)
+                        crop_starts=args.crop_starts, rl_iterations=args.rl_iterations, init=args.init)
     result["args"] = {k: v for k, v in vars(args).items() if not k.startswith("_")}
     write_json(f"{args.out}/train.json", result)
     shown = (f"{k}={v:.3f}" if isinstance(v, (int, float)) else f"{k}={v}" for k, v in result["val"].items())

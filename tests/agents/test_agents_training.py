@@ -69,6 +69,38 @@ def test_bc_is_deterministic_resumable_and_learns(tmp_path):
     assert all(torch.equal(runs[0][k], resumed[k]) for k in resumed)
 
 
+def test_suffix_crops_are_episodes_from_nearer_spawns_over_the_same_frames():
+    from mjembodied.agents.training.nav_bc import suffix_crops
+    data = _episodes()
+    for ep in data.episodes:
+        ep["labels"] = [S_ if a == F_ and i % 2 else a for i, a in enumerate(ep["actions"])]
+    crops = suffix_crops(data.episodes, 2, seed=5)
+    assert len(crops) == 2 * len(data.episodes)  # every episode here has ≥ 3 frames
+    feats = data.feats["eqa_cnn"]
+    for c in crops:
+        ep = data.episodes[[e["start"] <= c["start"] < e["start"] + e["length"] for e in data.episodes].index(True)]
+        k = c["crop"]
+        assert 1 <= k <= ep["length"] - 2 and c["start"] == ep["start"] + k
+        assert c["length"] == len(c["actions"]) == len(c["labels"]) == ep["length"] - k
+        assert c["actions"] == ep["actions"][k:] and c["labels"] == ep["labels"][k:] and c["actions"][-1] == S_
+        assert torch.equal(feats[c["start"]:c["start"] + c["length"]], feats[ep["start"] + k:ep["start"] + ep["length"]])
+    assert crops == suffix_crops(data.episodes, 2, seed=5)
+    assert [c["crop"] for c in crops] != [c["crop"] for c in suffix_crops(data.episodes, 2, seed=6)]
+    assert all("crop" not in e for e in data.episodes)  # the originals are untouched
+    assert suffix_crops(data.episodes, 0, seed=5) == []
+
+
+def test_crop_starts_train_on_the_crops_too():
+    data = _episodes()
+    torch.manual_seed(1)
+    m = agents.build("pacman", words=WORDS, crop_starts=1)
+    hist = train_navigator(m, data, epochs=1, seed=3, log=lambda *a: None)
+    torch.manual_seed(1)
+    plain = agents.build("pacman", words=WORDS)
+    hist_plain = train_navigator(plain, data, epochs=1, seed=3, log=lambda *a: None)
+    assert hist[0]["loss"] != hist_plain[0]["loss"]  # more (and other) episodes in the epoch
+
+
 @pytest.mark.parametrize("name", ["pacman", "nav-gru", "nav-react"])
 def test_bc_batch_loss_equals_a_per_episode_step_loop(name):
     """The batched loss (real steps only, padded fused planner) is the plain definition:
@@ -148,3 +180,15 @@ def test_navigators_refuse_tune():
         agents.build("pacman", words=WORDS, tune="conv4")
     with pytest.raises(ValueError, match="cannot fine-tune from layer 'conv1'"):
         agents.build("qa", words=WORDS, labels=["red"], tune="conv1")
+
+
+def test_pipeline_refuses_crop_starts_that_cannot_apply(tmp_path):
+    from mjembodied.agents.training.pipeline import Pipeline
+    pipe = Pipeline(tmp_path / "data")
+    with pytest.raises(ValueError, match="crops navigation episodes"):
+        pipe.train("qa", tmp_path / "out", crop_starts=1)
+    with pytest.raises(ValueError, match="≥ 0"):
+        pipe.train("pacman", tmp_path / "out", crop_starts=-1)
+    with pytest.raises(ValueError, match="from scratch"):
+        pipe.train("pacman", tmp_path / "out", crop_starts=1, rl_iterations=1, init=agents.checkpoint_path("pacman"))
+    assert not any((tmp_path / "data").iterdir())  # refused before any simulator data was made
