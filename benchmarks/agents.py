@@ -36,6 +36,14 @@ from mjembodied.agents.training.stats import mean_ci, wilson
 SPAWNS = (10, 30, 50)
 
 
+def spawn_list(text: str) -> tuple:
+    """``--spawns`` → positive action counts, e.g. "10,30,50" → (10, 30, 50)."""
+    vals = tuple(int(v) for v in text.split(",") if v.strip().isdigit())
+    if not vals or len(vals) != len(text.split(",")) or min(vals) < 1:
+        raise argparse.ArgumentTypeError(f"expected positive action counts like 10,30,50, got {text!r}")
+    return vals
+
+
 from mjembodied.nav.planner import PlanningError  # noqa: E402
 from mjembodied.nav.world import SpawnError  # noqa: E402
 
@@ -108,7 +116,7 @@ def main(argv=None) -> int:
     ap.add_argument("--checkpoints", metavar="DIR",
                     help="load DIR/<model>.pt where it exists (e.g. the output of `mjembodied train`) "
                          "instead of the shipped checkpoint")
-    ap.add_argument("--spawns", default=",".join(map(str, SPAWNS)),
+    ap.add_argument("--spawns", type=spawn_list, default=SPAWNS,
                     help="navigators' spawn distances N, in oracle actions (default 10,30,50; 7,15,29 start "
                          "as far as the paper's T-10 / T-30 / T-50, see benchmarks/spawn_geometry.py)")
     ap.add_argument("--seed", type=int, default=0)
@@ -117,7 +125,7 @@ def main(argv=None) -> int:
     ap.add_argument("--merge", nargs="+", metavar="JSON",
                     help="only combine the tables of earlier runs (agents_benchmark.json files)")
     args = ap.parse_args(argv)
-    spawns = tuple(int(v) for v in args.spawns.split(","))
+    spawns = args.spawns
     if args.merge:
         return _merge(args.merge, args.out)
     torch.set_num_threads(args.threads)
@@ -190,9 +198,8 @@ def _merge(paths, out) -> int:
     for r in runs:
         if r["houses"] != res["houses"]:
             raise SystemExit(f"cannot merge runs over different houses: {r['houses'][:3]}.. vs {res['houses'][:3]}..")
-        if r["settings"].get("spawns", "10,30,50") != runs[0]["settings"].get("spawns", "10,30,50"):
-            raise SystemExit("cannot merge runs with different --spawns: "
-                             f"{r['settings'].get('spawns')} vs {runs[0]['settings'].get('spawns')}")
+        if _run_spawns(r) != _run_spawns(runs[0]):
+            raise SystemExit(f"cannot merge runs with different --spawns: {_run_spawns(r)} vs {_run_spawns(runs[0])}")
         res["rows"].update({k: v for k, v in r["rows"].items() if not (isinstance(v, dict) and v.get("n") == 0)})
         res["qa_by_type"].update(r.get("qa_by_type") or {})
         res["seconds"] += r["seconds"]
@@ -203,6 +210,13 @@ def _merge(paths, out) -> int:
         (Path(out) / "agents_benchmark.json").write_text(json.dumps(res, indent=1) + "\n")
         (Path(out) / "agents_benchmark.md").write_text(table + "\n")
     return 0
+
+
+def _run_spawns(run) -> tuple:
+    """The navigator spawns of an agents_benchmark.json run (merged runs: of their first part)."""
+    settings = run["settings"][0] if isinstance(run["settings"], list) else run["settings"]
+    spawns = settings.get("spawns", SPAWNS)
+    return spawn_list(spawns) if isinstance(spawns, str) else tuple(spawns)
 
 
 def _acc(flags):

@@ -21,6 +21,14 @@ PAPER_D0 = (1.15, 2.88, 5.68)
 SPAWNS = (10, 30, 50)
 
 
+def spawn_list(text: str) -> tuple:
+    """``--spawns`` → positive action counts, e.g. "10,30,50" → (10, 30, 50)."""
+    vals = tuple(int(v) for v in text.split(",") if v.strip().isdigit())
+    if not vals or len(vals) != len(text.split(",")) or min(vals) < 1:
+        raise argparse.ArgumentTypeError(f"expected positive action counts like 10,30,50, got {text!r}")
+    return vals
+
+
 def mean_d0(seeds, forward: float, turn: float, per_house: int, spawns=SPAWNS) -> dict:
     import mjembodied
     from mjembodied.houses import path as house_path
@@ -51,11 +59,11 @@ def main(argv=None) -> int:
     ap.add_argument("--per-house", type=int, default=4, help="spawns per house and distance (default 4)")
     ap.add_argument("--lattice", action="append", metavar="FORWARD_M,TURN_DEG",
                     help="a lattice to measure (repeatable; default 0.25,30 0.25,9 0.1,9)")
-    ap.add_argument("--spawns", default=",".join(map(str, SPAWNS)),
+    ap.add_argument("--spawns", type=spawn_list, default=SPAWNS,
                     help="comma list of spawn distances N (actions) to measure (default 10,30,50); "
                          "e.g. 5,6,7,14,15,16,28,29,30 to find the N whose d_0 matches the paper's")
     args = ap.parse_args(argv)
-    spawns = tuple(int(v) for v in args.spawns.split(","))
+    spawns = args.spawns
     lattices = [tuple(float(v) for v in s.split(",")) for s in (args.lattice or ["0.25,30", "0.25,9", "0.1,9"])]
     seeds = range(10000, 10000 + args.houses)
     t0 = time.time()
