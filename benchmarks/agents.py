@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 import warnings
 from collections import Counter
@@ -33,19 +34,11 @@ from mjembodied.agents.evaluate import run_episode
 from mjembodied.agents.training import simdata
 from mjembodied.agents.training.stats import mean_ci, wilson
 
-SPAWNS = (10, 30, 50)
-
-
-def spawn_list(text: str) -> tuple:
-    """``--spawns`` → positive action counts, e.g. "10,30,50" → (10, 30, 50)."""
-    vals = tuple(int(v) for v in text.split(",") if v.strip().isdigit())
-    if not vals or len(vals) != len(text.split(",")) or min(vals) < 1:
-        raise argparse.ArgumentTypeError(f"expected positive action counts like 10,30,50, got {text!r}")
-    return vals
-
-
 from mjembodied.nav.planner import PlanningError  # noqa: E402
 from mjembodied.nav.world import SpawnError  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from spawn_geometry import SPAWNS, spawn_list  # noqa: E402
 
 SKIPPED: dict = {}  # episodes whose reset found no usable target / plan, per task
 PRIOR = None  # the EQA answer prior the QA model was trained under (entropy balancing)

@@ -16,15 +16,20 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
-PAPER = {"d_0": (1.15, 2.88, 5.68), "d_T": (1.05, 2.43, 3.82), "qa": (50.2, 44.2, 39.9)}  # Table 1, clean
-TARGET = {"spawns": (10, 30, 50), "d_T": (1.0, 2.0, 3.5), "qa": (60.0, 55.0, 50.0)}
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from spawn_geometry import PAPER_D0, SPAWNS  # noqa: E402
+
+PAPER = {"d_0": PAPER_D0, "d_T": (1.05, 2.43, 3.82), "qa": (50.2, 44.2, 39.9)}  # Table 1, clean
+TARGET = {"spawns": SPAWNS, "d_T": (1.0, 2.0, 3.5), "qa": (60.0, 55.0, 50.0)}
 NAMES = {"pacman": "PACMAN", "nav-gru": "NAV-GRU", "nav-react": "NAV-React", "vis-vgg": "VIS-VGG"}
 
 
-def points(paths) -> dict:
-    """navigator → sorted [(spawn N, d_0, d_T, d_T CI, QA %, QA CI low, QA CI high, n)]."""
+def points(paths) -> tuple[dict, int]:
+    """(navigator → sorted [(spawn N, d_0, d_T, d_T CI, QA %, QA CI low, QA CI high, n)],
+    the runs' number of houses)."""
     runs = [json.loads(Path(p).read_text()) for p in paths]
     if any(r["houses"] != runs[0]["houses"] for r in runs):
         raise SystemExit("the runs are over different houses; plot runs of the same --houses / --split / --seed")
@@ -40,7 +45,7 @@ def points(paths) -> dict:
                 qa = row["qa"]
                 out.setdefault(name, {})[int(key.split("-")[1])] = (
                     d_t + row["d_delta"][0], d_t, ci, 100 * qa["accuracy"], 100 * qa["ci"][0], 100 * qa["ci"][1], row["n"])
-    return {name: sorted((n, *v) for n, v in rows.items()) for name, rows in out.items()}
+    return {name: sorted((n, *v) for n, v in rows.items()) for name, rows in out.items()}, len(runs[0]["houses"])
 
 
 def plot(pts: dict, out, houses: int) -> None:
@@ -84,10 +89,9 @@ def main(argv=None) -> int:
     ap.add_argument("runs", nargs="+", metavar="JSON", help="agents_benchmark.json files of benchmarks/agents.py")
     ap.add_argument("--out", default="navigation.png", help="the PNG to write (default navigation.png)")
     args = ap.parse_args(argv)
-    pts = points(args.runs)
+    pts, houses = points(args.runs)
     if not pts:
         raise SystemExit("no navigator rows in these runs; run benchmarks/agents.py without --skip nav")
-    houses = len(json.loads(Path(args.runs[0]).read_text())["houses"])
     print("| navigator | T₋N: d_0 → d_T (m), QA % |\n|---|---|")
     for name, rows in pts.items():
         print(f"| {NAMES[name]} | " + "; ".join(f"T₋{p[0]}: {p[1]:.2f} → {p[2]:.2f}, {p[4]:.0f} %" for p in rows) + " |")
