@@ -1,4 +1,8 @@
-"""Gymnasium ids registered on ``import mjembodied`` (string entry points only)."""
+"""Gymnasium ids registered on ``import mjembodied`` (string entry points only: registering
+imports neither dm_control nor the wrapper). ``gymnasium.make(id, **kwargs)`` builds
+:class:`mjembodied.env.gym_env.HouseGymEnv` for the task, ``kwargs`` going to
+:func:`mjembodied.load`; its spaces (Discrete / MultiDiscrete / normalised Box actions,
+1-D or image observations with finite bounds) are documented in that module."""
 
 from __future__ import annotations
 
