@@ -1,3 +1,5 @@
+import ctypes
+import ctypes.util
 import os
 import subprocess
 import sys
@@ -30,6 +32,27 @@ print(os.environ["MUJOCO_GL"])
 """
 
 
+def _osmesa_library_present() -> bool:
+    """Whether libOSMesa can be loaded the way PyOpenGL loads it (ldconfig or the loader path)."""
+    if ctypes.util.find_library("OSMesa"):
+        return True
+    for name in ("libOSMesa.so", "libOSMesa.so.8", "libOSMesa.so.6"):
+        try:
+            ctypes.CDLL(name)
+            return True
+        except OSError:
+            continue
+    return False
+
+
+# A fresh machine may lack Debian's libosmesa6 (EGL alone is enough to use the project);
+# .ci/run installs it, so CI still runs the OSMesa cases.
+needs_osmesa = pytest.mark.skipif(
+    not _osmesa_library_present(),
+    reason="libOSMesa is not installed: apt-get install libosmesa6 (Debian/Ubuntu) to run "
+           "the OSMesa backend tests")
+
+
 def _run(code, **env_overrides):
     env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "PYOPENGL_PLATFORM")}
     env.update(env_overrides)
@@ -39,7 +62,7 @@ def _run(code, **env_overrides):
 
 @pytest.mark.parametrize("code", [RENDER_AND_EXIT, TRACKED_PHYSICS_AND_EXIT],
                          ids=["renderer", "dm_control"])
-@pytest.mark.parametrize("name", ["egl", "osmesa"])
+@pytest.mark.parametrize("name", ["egl", pytest.param("osmesa", marks=needs_osmesa)])
 def test_render_then_exit_prints_nothing_on_stderr(name, code):
     proc = _run(code, MUJOCO_GL=name)
     assert proc.returncode == 0, proc.stderr
