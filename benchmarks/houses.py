@@ -7,8 +7,8 @@ egocentric view at 224x224 from every room camera (1 m up, fovy 60; default visu
 settings: no shadow map, no MSAA). Prints a table and, with --out DIR, writes
 DIR/houses_benchmark.json.
 
-  python benchmarks/houses.py                   # 20 seeds (10000..10019)
-  python benchmarks/houses.py --seeds 5 --frames 5
+  python -m benchmarks.houses                   # 20 seeds (10000..10019)
+  python -m benchmarks.houses --seeds 5 --frames 5
 """
 
 from __future__ import annotations
@@ -92,7 +92,7 @@ def main(argv=None) -> int:
           f"egocentric {args.size}x{args.size} RGB: {summary['ms_per_frame']['mean']:.2f} ms/frame mean "
           f"(shadowsize={args.shadowsize}, offsamples=0)")
     if args.out:
-        from mjembodied.commands._util import write_json
+        from mjembodied.io import write_json
         write_json(Path(args.out) / "houses_benchmark.json",
                    {"args": vars(args), "rows": rows, "summary": summary})
     return 0

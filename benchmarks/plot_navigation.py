@@ -6,9 +6,9 @@ navigator, d_T ± 95 % CI and QA accuracy ± Wilson 95 % CI over d_0, beside the
 once" line d_T = d_0, the paper's clean PACMAN (Table 1) and the issue's targets at our
 T₋10 / T₋30 / T₋50:
 
-  python benchmarks/agents.py --skip qa,evr --out runs/nav10                      # T-10/30/50
-  python benchmarks/agents.py --skip qa,evr --spawns 5,7,15,20,29,40 --out runs/navmore
-  python benchmarks/plot_navigation.py runs/nav10/agents_benchmark.json \\
+  python -m benchmarks.agents --skip qa,evr --out runs/nav10                      # T-10/30/50
+  python -m benchmarks.agents --skip qa,evr --spawns 5,7,15,20,29,40 --out runs/navmore
+  python -m benchmarks.plot_navigation runs/nav10/agents_benchmark.json \\
       runs/navmore/agents_benchmark.json --out navigation.png
 """
 
@@ -16,11 +16,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from spawn_geometry import PAPER_D0, SPAWNS  # noqa: E402
+if not __package__:  # run as a file: the sibling import below needs the package
+    raise SystemExit("run it as a module from the repository root: python -m benchmarks.plot_navigation")
+from benchmarks.spawn_geometry import PAPER_D0, SPAWNS  # noqa: E402
 
 PAPER = {"d_0": PAPER_D0, "d_T": (1.05, 2.43, 3.82), "qa": (50.2, 44.2, 39.9)}  # Table 1, clean
 TARGET = {"spawns": SPAWNS, "d_T": (1.0, 2.0, 3.5), "qa": (60.0, 55.0, 50.0)}
@@ -91,7 +91,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     pts, houses = points(args.runs)
     if not pts:
-        raise SystemExit("no navigator rows in these runs; run benchmarks/agents.py without --skip nav")
+        raise SystemExit("no navigator rows in these runs; run python -m benchmarks.agents without --skip nav")
     print("| navigator | T₋N: d_0 → d_T (m), QA % |\n|---|---|")
     for name, rows in pts.items():
         print(f"| {NAMES[name]} | " + "; ".join(f"T₋{p[0]}: {p[1]:.2f} → {p[2]:.2f}, {p[4]:.0f} %" for p in rows) + " |")

@@ -6,7 +6,7 @@ channel, geom-id segmentation agreement; first with MuJoCo set to no shadows and
 4x MSAA. Views: camera ~1 m high at a random point inside a random room, random yaw,
 pitch in [-25, 10] degrees, the model's free-camera fovy.
 
-    python benchmarks/proxy_fidelity.py --views 120 --out /tmp/fid
+    python -m benchmarks.proxy_fidelity --views 120 --out /tmp/fid
 """
 
 from __future__ import annotations
@@ -147,7 +147,7 @@ def main(argv=None) -> int:
             result["houses"].setdefault(d.name, {})[name] = summary(d.name, rows)
         result[name] = summary("all", np.concatenate(allrows))
     if args.out:
-        from mjembodied.commands._util import write_json
+        from mjembodied.io import write_json
         write_json(os.path.join(args.out, "fidelity.json"), result)
     return 0
 

@@ -4,14 +4,13 @@ Prints per-view medians: MuJoCo RGB render (no shadows / MSAA), the proxy's rast
 stage, full G-buffer build, cached re-shade forward + backward for one object texture and
 for the texture covering most of the view, then batched re-shade throughput and memory.
 
-    python benchmarks/proxy_speed.py --threads 1 --views 6 --out /tmp/speed
+    python -m benchmarks.proxy_speed --threads 1 --views 6 --out /tmp/speed
 """
 
 from __future__ import annotations
 
 import argparse
 import os
-import pathlib
 import resource
 import statistics
 import sys
@@ -22,8 +21,9 @@ import mujoco
 import numpy as np
 import torch
 
-sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
-from proxy_fidelity import free_camera, house_dirs, random_views  # noqa: E402
+if not __package__:  # run as a file: the sibling import below needs the package
+    raise SystemExit("run it as a module from the repository root: python -m benchmarks.proxy_speed")
+from benchmarks.proxy_fidelity import free_camera, house_dirs, random_views  # noqa: E402
 
 from mjembodied.render import Renderer, get_texture  # noqa: E402
 from mjembodied.render.proxy import GBuffer, ProxyRenderer, rasterize  # noqa: E402
@@ -150,7 +150,7 @@ def main(argv=None) -> int:
                    "reshade_largest_ms": 1e3 * med[4], "peak_rss_mb": peak,
                    "views": len(r)})
     if args.out:
-        from mjembodied.commands._util import write_json
+        from mjembodied.io import write_json
         write_json(os.path.join(args.out, "speed.json"), result)
     return 0
 

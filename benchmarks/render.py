@@ -1,7 +1,7 @@
 """MuJoCo off-screen render cost: ms/frame at 128², 224², 448², shadows/MSAA on and off, and
 segmentation, for the GL backend in use, plus the cost of one runtime texture upload.
 
-    python benchmarks/render.py [--house DIR] [--frames 60] [--out results.json]
+    python -m benchmarks.render [--house DIR] [--frames 60] [--out results.json]
 
 Without ``--house`` it renders a built-in textured room: 40 textured meshes (12.8k triangles,
 one 128² texture each) on a textured floor, one directional and one spot light.
@@ -20,7 +20,7 @@ import numpy as np
 import trimesh
 from PIL import Image
 
-from mjembodied.commands._util import write_json
+from mjembodied.io import write_json
 from mjembodied.render import Renderer, set_texture, texture_names
 from mjembodied.render.textures import texture_slice
 

@@ -16,7 +16,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from mjembodied.render.scene_io import write_atomic
+from mjembodied.io import write_atomic
 
 from ..encoders import build_encoder, cached_kind, split_feature_kind
 from ..frames import as_frames

@@ -13,7 +13,7 @@ from pathlib import Path
 import torch
 from tqdm import tqdm
 
-from mjembodied.render.scene_io import write_atomic
+from mjembodied.io import write_atomic
 
 
 def permutation(n: int, seed: int, epoch: int) -> torch.Tensor:

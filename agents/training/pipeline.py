@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from mjembodied.render.scene_io import write_atomic
+from mjembodied.io import write_atomic
 
 from .. import registry
 from ..answerers import NUM_FRAMES

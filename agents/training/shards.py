@@ -21,7 +21,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from mjembodied.render.scene_io import write_atomic
+from mjembodied.io import write_atomic
 
 from ..checkpoint import weights_digest
 from .data import EpisodeSet, FeatureCache, concat, encode_frame_file, feature_kind

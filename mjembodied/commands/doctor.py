@@ -20,7 +20,7 @@ def add_arguments(parser) -> None:
 
 def run(args) -> int:
     from ..render.diagnostics import report
-    from ._util import write_json
+    from ..io import write_json
 
     info = report()
     if args.out:

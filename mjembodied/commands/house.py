@@ -86,18 +86,14 @@ def _options(args) -> dict:
     return opts
 
 
+def outputs(args) -> dict:
+    """``build --out`` is a folder, ``show --out`` a PNG file (checked before any work)."""
+    return {"out": "dir" if args.action == "build" else "file"}
+
+
 def run(args) -> int:
-    import sys
-    try:
-        return _run(args)
-    except ValueError as e:  # bad seed / option / folder: say what and how to fix, no traceback
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-
-
-def _run(args) -> int:
     from .. import houses
-    from ._util import write_json
+    from ..io import write_json
 
     if args.action == "build":
         t0 = time.perf_counter()
@@ -107,13 +103,13 @@ def _run(args) -> int:
         info = houses.validate(folder)
         model = info.model()
         result = {"folder": Path(folder).name, "seed": args.seed, "options": house.options.to_dict(),
-                  "rooms": [[r["id"], r["type"]] for r in info.rooms], "objects": len(info.objects),
-                  "categories": sorted({o["category"] for o in info.objects}),
+                  "rooms": [[r["id"], r["type"]] for r in info.meta["rooms"]], "objects": len(info.meta["objects"]),
+                  "categories": sorted({o["category"] for o in info.meta["objects"]}),
                   "ngeom": int(model.ngeom), "ntex": int(model.ntex),
                   "triangles": int(model.nmeshface),
                   "bytes": sum(p.stat().st_size for p in Path(folder).rglob("*") if p.is_file())}
         res = write_json(Path(folder) / "build.json", result)
-        print(f"house seed {args.seed}: {len(info.rooms)} rooms, {len(info.objects)} objects, "
+        print(f"house seed {args.seed}: {len(info.meta['rooms'])} rooms, {len(info.meta['objects'])} objects, "
               f"generated+saved in {t1 - t0:.2f} s, "
               f"{result['triangles']} triangles, {result['bytes'] / 1e6:.2f} MB -> {folder}")
         print(f"result: {res}")
@@ -123,8 +119,8 @@ def _run(args) -> int:
     png = houses.show(folder, args.out)
     info = houses.validate(folder)
     summary = {"folder": str(folder), "png": str(png),
-               "rooms": [[r["id"], r["type"]] for r in info.rooms],
-               "objects": [[o["id"], o["color"], o["room"], o["on"]] for o in info.objects]}
+               "rooms": [[r["id"], r["type"]] for r in info.meta["rooms"]],
+               "objects": [[o["id"], o["color"], o["room"], o["on"]] for o in info.meta["objects"]]}
     write_json(Path(png).with_suffix(".json"), summary)
     print(f"wrote {png}")
     return 0

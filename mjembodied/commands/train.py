@@ -71,17 +71,38 @@ def add_arguments(parser) -> None:
                              "the data does not depend on it")
 
 
+def outputs(args) -> dict:
+    return {"out": "dir", "data": "dir"}
+
+
+def check_model(task: str, model: str) -> None:
+    """``ValueError`` naming the models ``train TASK`` trains (and the closest) unless
+    ``model`` is one of them."""
+    if model in TASK_MODELS[task]:
+        return
+    from ..errors import did_you_mean
+    other = [t for t, models in TASK_MODELS.items() if model in models]
+    if other:
+        raise ValueError(f"--model {model} is trained by `mjembodied train {other[0]}`, not "
+                         f"`train {task}`; `train {task}` trains {', '.join(TASK_MODELS[task])}")
+    hint = did_you_mean(model, TASK_MODELS[task])
+    raise ValueError(f"unknown --model {model!r} for `mjembodied train {task}`"
+                     + (f"; {hint}" if hint else "")
+                     + f" (`train {task}` trains {', '.join(TASK_MODELS[task])})")
+
+
 def run(args) -> int:
+    check_model(args.task, args.model)  # before anything heavy is imported
+    if args.init and not os.path.isfile(args.init):
+        raise FileNotFoundError(f"--init {args.init}: no such checkpoint file")
+
     import torch
 
-    from ..agents.registry import check_name
     from ..agents.training.pipeline import Pipeline
-    from ._util import write_json
+    from ..io import write_json
+    from ..render import backend
 
-    check_name(args.model)
-    if args.model not in TASK_MODELS[args.task]:
-        raise SystemExit(f"error: model {args.model!r} is not trained by `train {args.task}`; "
-                         f"choose from {', '.join(TASK_MODELS[args.task])}")
+    backend.require()  # the data workers render: fail here, once, if no GL backend works
     torch.set_num_threads(max(1, args.threads))
     pipe = Pipeline(args.data or f"{args.out}/data", train_houses=args.train_houses,
                     val_houses=args.val_houses, seed=args.seed,

@@ -198,7 +198,7 @@ def main(argv=None) -> int:
     import json
     from pathlib import Path
 
-    from ..render.scene_io import write_atomic
+    from ..io import write_atomic
     ap = argparse.ArgumentParser(description=main.__doc__)
     ap.add_argument("--seeds", default="0:300", help="START:STOP training seeds (default 0:300)")
     ap.add_argument("--out", required=True, help="output JSON file")

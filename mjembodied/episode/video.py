@@ -4,6 +4,8 @@ Each frame (W × H = 640 × 416, multiples of 16 for H.264): the egocentric RGB 
 320 × 320) | a top-down map of the house (occupancy, room outlines, the target's footprint in
 red and its viewing area in green, the trajectory so far and the robot with its heading) |
 below: the question, step and action, and at the end the answer given and the true one.
+EVR episodes (a ``target_box`` in the record's ``info``) draw the target's box in the first
+egocentric view, and keep that first view with its box as an inset beside the captions.
 Formats: ``mp4`` (H.264 through imageio-ffmpeg), ``gif``, ``frames`` (a folder of PNGs).
 """
 
@@ -15,11 +17,14 @@ from pathlib import Path
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
-from ..render.scene_io import write_atomic
+from ..io import write_atomic
 
 PANEL = 320
 CAPTION = 96
+INSET = 88
+BOX_COLOR = (255, 0, 220)  # magenta: rare in the houses' palette
 FORMATS = ("mp4", "gif", "frames")
+EVR_QUESTION = "which object is in the box of the first view?"
 
 
 class TopDownMap:
@@ -86,6 +91,23 @@ def _font(size):
         return ImageFont.load_default()
 
 
+def target_box(record: dict):
+    """The EVR target box (x0, y0, x1, y1), fractions of the first view's width / height
+    (y down), from ``record["info"]["target_box"]``; None for other tasks."""
+    box = (record.get("info") or {}).get("target_box")
+    return None if box is None else tuple(float(v) for v in box)
+
+
+def draw_box(image: Image.Image, box, color=BOX_COLOR, width: int = 3) -> Image.Image:
+    """``image`` with the fractional ``box`` (x0, y0, x1, y1) outlined (drawn in place)."""
+    w, h = image.size
+    x0, y0, x1, y1 = box
+    rect = [round(x0 * w), round(y0 * h), max(round(x1 * w) - 1, round(x0 * w)),
+            max(round(y1 * h) - 1, round(y0 * h))]
+    ImageDraw.Draw(image).rectangle(rect, outline=color, width=width)
+    return image
+
+
 def compose_frames(task, record: dict, frames) -> list[np.ndarray]:
     """One composite uint8 (416, 640, 3) image per recorded pose."""
     top = TopDownMap(task)
@@ -93,14 +115,23 @@ def compose_frames(task, record: dict, frames) -> list[np.ndarray]:
     out = []
     font = _font(13)
     n = len(frames)
+    box = target_box(record)
+    first = inset = None
+    if box is not None and n:
+        first = draw_box(Image.fromarray(frames[0]).resize((PANEL, PANEL), Image.BILINEAR), box)
+        inset = draw_box(Image.fromarray(frames[0]).resize((INSET, INSET), Image.BILINEAR), box,
+                         width=2)
     for i, frame in enumerate(frames):
         canvas = Image.new("RGB", (2 * PANEL, PANEL + CAPTION), (250, 250, 250))
-        canvas.paste(Image.fromarray(frame).resize((PANEL, PANEL), Image.BILINEAR), (0, 0))
+        ego = first if (i == 0 and first is not None) else \
+            Image.fromarray(frame).resize((PANEL, PANEL), Image.BILINEAR)
+        canvas.paste(ego, (0, 0))
         canvas.paste(top.draw(poses[: i + 1]), (PANEL, 0))
+        if inset is not None and i > 0:
+            canvas.paste(inset, (2 * PANEL - INSET - 4, PANEL + (CAPTION - INSET) // 2))
         d = ImageDraw.Draw(canvas)
         q = record.get("question") or (f"find the {record['target_category']}"
-                                       if record["task"] == "objectnav" else
-                                       "what is the object in view?")
+                                       if record["task"] == "objectnav" else EVR_QUESTION)
         d.text((8, PANEL + 6), f"Q: {q}", fill=(0, 0, 0), font=font)
         act = record["trajectory"][i - 1]["action"] if i > 0 else "start"
         d.text((8, PANEL + 28), f"step {i}/{n - 1}   action: {act}   "

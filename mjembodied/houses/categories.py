@@ -517,10 +517,10 @@ BUILDERS = {name: globals()[name] for name in CATEGORIES}
 def get(name: str) -> Category:
     """The category ``name``; unknown names raise ValueError listing close matches."""
     if name not in CATEGORIES:
-        import difflib
-        close = difflib.get_close_matches(name, list(CATEGORIES), n=3)
+        from ..errors import did_you_mean
+        hint = did_you_mean(name, CATEGORIES)
         raise ValueError(f"unknown object category {name!r}"
-                         + (f"; did you mean {close}?" if close else "")
+                         + (f"; {hint}" if hint else "")
                          + f" Known categories: {sorted(CATEGORIES)}")
     return CATEGORIES[name]
 

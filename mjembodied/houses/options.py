@@ -73,10 +73,10 @@ class HouseOptions:
         known = {f.name for f in fields(cls)}
         for k in kw:
             if k not in known:
-                import difflib
-                close = difflib.get_close_matches(k, sorted(known), n=2)
+                from ..errors import did_you_mean
+                hint = did_you_mean(k, sorted(known))
                 raise ValueError(f"unknown house option {k!r}"
-                                 + (f"; did you mean {close}?" if close else "")
+                                 + (f"; {hint}" if hint else "")
                                  + f" Options: {sorted(known)}")
         return cls(**kw)
 

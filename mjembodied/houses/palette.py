@@ -31,10 +31,10 @@ CHROMATIC = ("red", "orange", "yellow", "green", "blue", "purple", "pink", "brow
 def rgb(name: str) -> np.ndarray:
     """The palette colour ``name`` as float32 (3,) sRGB in [0, 1]."""
     if name not in PALETTE:
-        import difflib
-        close = difflib.get_close_matches(name, NAMES, n=3)
+        from ..errors import did_you_mean
+        hint = did_you_mean(name, NAMES)
         raise ValueError(f"unknown colour {name!r}; palette colours are {list(NAMES)}"
-                         + (f" (did you mean {close}?)" if close else ""))
+                         + (f" ({hint})" if hint else ""))
     return np.asarray(PALETTE[name], np.float32)
 
 

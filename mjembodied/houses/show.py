@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..render.scene_io import write_atomic
+from ..io import write_atomic
 from .palette import PALETTE
 from .validate import validate
 
@@ -83,8 +83,8 @@ def show(folder, out_png, views: int = 8) -> Path:
     gs = fig.add_gridspec(nrow, 2 + ncol, width_ratios=[2.2, 0.0001] + [1] * ncol)
     ax = fig.add_subplot(gs[:, 0])
     draw_map(ax, info.meta)
-    ax.set_title(f"{info.dir.name}: {len(info.rooms)} rooms, {len(info.objects)} objects", fontsize=10)
-    rooms = {r["id"]: r["type"] for r in info.rooms}
+    ax.set_title(f"{info.dir.name}: {len(info.meta['rooms'])} rooms, {len(info.meta['objects'])} objects", fontsize=10)
+    rooms = {r["id"]: r["type"] for r in info.meta["rooms"]}
     for k, (name, img) in enumerate(shots):
         a = fig.add_subplot(gs[k // ncol, 2 + k % ncol])
         a.imshow(img)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import numbers
 import os
 from pathlib import Path
 
@@ -27,8 +26,8 @@ def _scenes_root() -> Path:
 
 def shipped() -> list[str]:
     """Names of the houses shipped in ``scenes_mjcf/`` (sorted)."""
-    root = _scenes_root()
-    return sorted(p.name for p in root.iterdir() if (p / "house.json").is_file())
+    from ..env.house import shipped_houses
+    return shipped_houses()
 
 
 def build_shipped(root=None) -> list[Path]:
@@ -65,23 +64,11 @@ def cached(seed: int, **options) -> Path:
 
 
 def path(house, **options) -> Path:
-    """Folder of ``house``: a shipped name, a house folder path, or an int seed (cached)."""
-    if isinstance(house, numbers.Integral) and not isinstance(house, bool):  # int or numpy int
-        return cached(int(house), **options)
-    if options:
-        raise ValueError("options apply only when `house` is a seed")
-    s = str(house)
-    names = shipped()
-    if s in names:
-        return _scenes_root() / s
-    p = Path(s).expanduser()
-    if p.is_dir():
-        return p.resolve()
-    import difflib
-    close = difflib.get_close_matches(s, names, n=3)
-    raise ValueError(f"unknown house {s!r}: not a shipped house name "
-                     + (f"(did you mean {close}?) " if close else f"(shipped: {names}) ")
-                     + "nor an existing folder; pass a seed (int) to generate one")
+    """Folder of ``house``: a shipped name, a house folder path (or its house.xml), or a seed
+    (int; generated with ``options`` and cached) — the one resolver,
+    :func:`mjembodied.env.house.resolve_house`."""
+    from ..env.house import resolve_house
+    return resolve_house(house, **options)
 
 
 def load(house, **options) -> HouseInfo:

@@ -7,18 +7,20 @@ room has the contract keys and a known type, every object the contract keys, a u
 known category, a palette colour, and ``on`` / ``next_to`` that name objects of the house;
 and that the geoms and textures an object names exist in the MJCF (and vice versa: every
 ``<id>.`` geom/texture belongs to a recorded object or room). Problems raise ``ValueError``
-naming the file or object and the fix.
+naming the file or object and the fix. Returns the house's :class:`HouseInfo` (the one class,
+:mod:`mjembodied.env.house`: ``dir``, ``xml``, ``meta`` (house.json), typed ``rooms`` /
+``objects``, ``model()``).
 """
 
 from __future__ import annotations
 
-import difflib
 import json
 import xml.etree.ElementTree as ET
-from dataclasses import dataclass
 from pathlib import Path
 
-from ..render.scene_io import inside
+from ..env.house import HouseInfo
+from ..errors import did_you_mean
+from ..io import inside
 from .categories import get as get_category
 from .floorplan import ROOM_TYPES
 from .palette import rgb
@@ -31,35 +33,6 @@ _DIR_OF = {"mesh": "meshdir", "skin": "meshdir", "flexcomp": "meshdir", "texture
            "hfield": "texturedir"}
 # every MJCF attribute that names a file: ``file`` and the six cube-texture faces
 _FILE_ATTRS = ("file", "fileright", "fileleft", "fileup", "filedown", "filefront", "fileback")
-
-
-@dataclass(frozen=True)
-class HouseInfo:
-    """A validated house folder: ``dir``, ``xml`` (path of house.xml) and ``meta`` (house.json)."""
-
-    dir: Path
-    xml: Path
-    meta: dict
-
-    @property
-    def rooms(self) -> list:
-        return self.meta["rooms"]
-
-    @property
-    def objects(self) -> list:
-        return self.meta["objects"]
-
-    def object(self, object_id: str) -> dict:
-        for o in self.objects:
-            if o["id"] == object_id:
-                return o
-        close = difflib.get_close_matches(object_id, [o["id"] for o in self.objects], n=3)
-        raise ValueError(f"no object {object_id!r} in {self.dir.name}" + (f"; did you mean {close}?" if close else ""))
-
-    def model(self):
-        """Compile ``house.xml`` with plain MuJoCo."""
-        import mujoco
-        return mujoco.MjModel.from_xml_path(str(self.xml))
 
 
 def validate(folder) -> HouseInfo:
@@ -118,9 +91,9 @@ def validate(folder) -> HouseInfo:
         if missing:
             raise ValueError(f"{json_path.name}: rooms[{i}] lacks keys {missing}")
         if r["type"] not in ROOM_TYPES:
-            close = difflib.get_close_matches(str(r["type"]), ROOM_TYPES, n=2)
+            hint = did_you_mean(r["type"], ROOM_TYPES)
             raise ValueError(f"{json_path.name}: room {r['id']!r} has unknown type {r['type']!r}"
-                             + (f"; did you mean {close}?" if close else "")
+                             + (f"; {hint}" if hint else "")
                              + f" Room types: {list(ROOM_TYPES)}")
     room_ids = {r["id"] for r in meta["rooms"]}
     for i, o in enumerate(meta["objects"]):
@@ -149,9 +122,9 @@ def validate(folder) -> HouseInfo:
     for o in meta["objects"]:
         for ref in ([o["on"]] if o["on"] not in ("floor", "wall") else []) + list(o["next_to"]):
             if ref not in ids:
-                close = difflib.get_close_matches(str(ref), sorted(ids), n=2)
+                hint = did_you_mean(ref, sorted(ids))
                 raise ValueError(f"{json_path.name}: object {o['id']!r} refers to unknown object "
-                                 f"{ref!r} in 'on'/'next_to'" + (f"; did you mean {close}?" if close else "")
+                                 f"{ref!r} in 'on'/'next_to'" + (f"; {hint}" if hint else "")
                                  + " ('on' is 'floor', 'wall' or an object id)")
     for kind in ("geom", "texture"):
         for n in names[kind]:
@@ -159,4 +132,4 @@ def validate(folder) -> HouseInfo:
             if "." in n and prefix not in ids and prefix not in room_ids:
                 raise ValueError(f"{xml_path.name}: {kind} {n!r} belongs to no object or room "
                                  f"in {json_path.name}")
-    return HouseInfo(root, xml_path, meta)
+    return HouseInfo.from_dict(meta, root)

@@ -13,7 +13,17 @@ from .planner import Lattice, Plan, PlanningError, plan_to_goal
 
 
 class SpawnError(ValueError):
-    """No start N actions away exists (the house has no path that long to this target)."""
+    """No start N actions away exists (the house has no path that long to this target).
+
+    ``spawn_steps``: the N asked for; ``longest``: about the longest spawn (actions) that
+    was found possible, or None when unknown — what a caller can suggest instead.
+    """
+
+    def __init__(self, message: str, *, spawn_steps: int | None = None,
+                 longest: int | None = None):
+        super().__init__(message)
+        self.spawn_steps = spawn_steps
+        self.longest = longest
 
 
 class NavWorld:
@@ -141,4 +151,4 @@ class NavWorld:
         raise SpawnError(f"spawn_steps={n_steps} is longer than any path to the {names} in house "
                          f"{self.house.name!r}: the longest found is about {longest_steps} actions "
                          f"({longest:.1f} m geodesic); choose spawn_steps <= {longest_steps} or "
-                         "another target")
+                         "another target", spawn_steps=n_steps, longest=longest_steps)

@@ -7,7 +7,7 @@ import numpy as np
 
 from mjembodied.errors import did_you_mean
 
-from . import contexts
+from . import backend, contexts
 
 MODES = ("rgb", "depth", "segmentation")
 
@@ -18,7 +18,7 @@ def camera_id(model: mujoco.MjModel, camera) -> int:
         cid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
         if cid < 0:
             names = [model.camera(i).name for i in range(model.ncam)]
-            hint = did_you_mean(camera, names, cutoff=0.5)
+            hint = did_you_mean(camera, names)
             raise ValueError(f"unknown camera {camera!r}; {hint + ' ' if hint else ''}the model has cameras {names}")
         return cid
     cid = int(camera)
@@ -46,6 +46,7 @@ class Renderer:
                  max_geom: int = 10000):
         if height < 1 or width < 1:
             raise ValueError(f"image size must be positive, got {height}x{width}")
+        backend.require()  # BackendError naming the missing package, not a GL traceback
         glob = model.vis.global_
         glob.offwidth = max(glob.offwidth, int(width))
         glob.offheight = max(glob.offheight, int(height))

@@ -32,7 +32,7 @@ def texture_id(model: mujoco.MjModel, name: str) -> int:
     """Id of the 2D texture ``name``; unknown names raise ``ValueError`` with suggestions."""
     tid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_TEXTURE, name) if isinstance(name, str) else -1
     if tid < 0:
-        hint = did_you_mean(name, texture_names(model), cutoff=0.5) or \
+        hint = did_you_mean(name, texture_names(model)) or \
             f"the model has {len(texture_names(model))} 2D textures (see texture_names(model))"
         raise ValueError(f"unknown texture {name!r}; {hint}")
     if model.tex_type[tid] != mujoco.mjtTexture.mjTEXTURE_2D:

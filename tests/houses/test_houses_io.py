@@ -80,7 +80,7 @@ def test_unknown_category_is_named_with_suggestion(house_dir):
 
 
 @pytest.mark.parametrize("edit, message", [
-    (lambda m: m["rooms"][0].update(type="bedrooom"), r"unknown type 'bedrooom'; did you mean \['bedroom'"),
+    (lambda m: m["rooms"][0].update(type="bedrooom"), r"unknown type 'bedrooom'; did you mean 'bedroom'"),
     (lambda m: m["objects"][1].update(on="desk_9"), r"refers to unknown object 'desk_9'"),
     (lambda m: m["objects"][0]["next_to"].append("ghost_0"), r"refers to unknown object 'ghost_0'"),
     (lambda m: m["objects"].append(dict(m["objects"][0])), r"two objects have the id"),

@@ -86,7 +86,7 @@ class EVRTask(HouseTask):
     def sample_episode(self, rng, physics):
         lo, hi = self.visible_range
         mid = (lo + hi) / 2
-        best, best_err, last = None, math.inf, None
+        best, best_err, last, longest = None, math.inf, None, None
         order = rng.permutation(len(self.house.objects))
         for i in order[: self.tries]:
             obj = self.house.objects[int(i)]
@@ -94,6 +94,8 @@ class EVRTask(HouseTask):
                 pose, oracle = self.spawn_for([obj], rng)
             except SpawnError as e:
                 last = e
+                if e.longest is not None:
+                    longest = max(e.longest, longest or 0)
                 continue
             c = (obj.bbox_min[:2] + obj.bbox_max[:2]) / 2
             yaw = math.atan2(c[1] - pose[1], c[0] - pose[0])
@@ -111,7 +113,8 @@ class EVRTask(HouseTask):
                 best, best_err = ep, abs(frac - mid)
         if best is None:
             raise SpawnError(f"no object of house {self.house.name!r} is visible from a spawn "
-                             f"{self.spawn_steps} actions away ({last}); change spawn_steps")
+                             f"{self.spawn_steps} actions away ({last}); change spawn_steps",
+                             spawn_steps=self.spawn_steps, longest=longest)
         best.oracle_actions = [a for a in _actions(self.nav.plan(best.spawn_pose, best.targets))]
         return best
 
