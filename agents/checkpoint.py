@@ -4,9 +4,16 @@ truncation, tampering and config / version mismatch.
 
 File layout (a plain dict of tensors, strings and ints)::
 
-    {"format": "mjembodied-agent", "format_version": 1, "kind": "navigator" | "qa" | ...,
+    {"format": "mjembodied-agent", "format_version": 2, "kind": "navigator" | "qa" | ...,
      "config": JSON str, "metrics": JSON str, "state_dict": {name: tensor},
-     "digest": sha256 hex over config + tensors}
+     ["extra": {...},] "digest": sha256 hex over every other entry (:func:`file_digest`)}
+
+The digest covers the weights, the config *and* the metrics (the question-only baseline
+answers from its stored answer prior; the README's figures come from the metrics), so an
+edit to any of them is refused at load. Format version 1 digested the config and weights
+only: such files are refused too (accepting them would let an edited metrics entry in
+through a version downgrade); :func:`upgrade_checkpoint` re-seals one after checking its
+old digest (``python -m mjembodied.agents.checkpoint_upgrade FILE...``).
 """
 
 from __future__ import annotations
@@ -18,10 +25,11 @@ from pathlib import Path
 
 import torch
 
-from mjembodied.render.scene_io import write_atomic
+from mjembodied.io import write_atomic
 
 FORMAT = "mjembodied-agent"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+_DIGESTED_V1 = 1  # the format whose digest covered config + weights only
 
 
 class CheckpointError(ValueError):
@@ -37,8 +45,56 @@ def _digest(config_json: str, state_dict: dict) -> str:
     return h.hexdigest()
 
 
+def _update(h, value) -> None:
+    """Feed ``value`` to the hash ``h`` in an unambiguous, order-independent encoding:
+    every item is type-tagged and length-prefixed, dict entries are sorted by their
+    encoded key. Accepts what a weights-only checkpoint holds: dicts, lists, tuples,
+    tensors, str, int, float, bool, None."""
+    if isinstance(value, torch.Tensor):
+        t = value.detach().cpu().contiguous()
+        raw = t.reshape(-1).view(torch.uint8).numpy().tobytes() if t.numel() else b""
+        h.update(f"t{t.dtype}|{tuple(t.shape)}|{len(raw)}:".encode())
+        h.update(raw)
+    elif isinstance(value, dict):
+        items = []
+        for k, v in value.items():
+            kh = hashlib.sha256()
+            _update(kh, k)
+            items.append((kh.digest(), v))
+        h.update(f"d{len(items)}:".encode())
+        for kd, v in sorted(items, key=lambda kv: kv[0]):
+            h.update(kd)
+            _update(h, v)
+    elif isinstance(value, (list, tuple)):
+        h.update(f"{'l' if isinstance(value, list) else 'u'}{len(value)}:".encode())
+        for v in value:
+            _update(h, v)
+    elif isinstance(value, str):
+        raw = value.encode()
+        h.update(f"s{len(raw)}:".encode())
+        h.update(raw)
+    elif value is None or isinstance(value, bool):
+        h.update({None: b"N", True: b"T", False: b"F"}[value])
+    elif isinstance(value, int):
+        h.update(f"i{value};".encode())
+    elif isinstance(value, float):
+        h.update(f"f{value.hex()};".encode())
+    else:
+        raise TypeError(f"a checkpoint cannot hold a {type(value).__name__} ({value!r}); "
+                        "store tensors, dicts, lists, str, int, float, bool or None")
+
+
+def file_digest(blob: dict) -> str:
+    """sha256 hex over every entry of a checkpoint dict except ``"digest"`` itself (format,
+    version, kind, config, metrics, state dict and any extra entries)."""
+    h = hashlib.sha256(b"mjembodied-agent-checkpoint|")
+    _update(h, {k: v for k, v in blob.items() if k != "digest"})
+    return h.hexdigest()
+
+
 def state_digest(model) -> str:
-    """sha256 hex over a model's config and weights (what a checkpoint's digest covers)."""
+    """sha256 hex over a model's config and weights (names the DAgger episode folders; a
+    checkpoint file's digest is :func:`file_digest`)."""
     return _digest(json.dumps(model.config, sort_keys=True), model.state_dict())
 
 
@@ -63,16 +119,16 @@ def save_checkpoint(path, model, metrics: dict | None = None, extra: dict | None
     config_json = json.dumps(model.config, sort_keys=True)
     blob = {"format": FORMAT, "format_version": FORMAT_VERSION, "kind": model.kind,
             "config": config_json, "metrics": json.dumps(metrics or {}, sort_keys=True),
-            "state_dict": state, "digest": _digest(config_json, state)}
+            "state_dict": state}
     if extra:
         blob["extra"] = extra
+    blob["digest"] = file_digest(blob)
     write_atomic(path, lambda tmp: torch.save(blob, tmp))
     return path
 
 
-def read_checkpoint(path) -> dict:
-    """Load and verify a checkpoint's raw dict (``config`` / ``metrics`` decoded)."""
-    path = Path(path)
+def _load_raw(path: Path) -> dict:
+    """The checkpoint dict as stored (weights-only unpickling), its header checked."""
     if not path.is_file():
         raise FileNotFoundError(f"checkpoint {path} does not exist")
     try:
@@ -86,19 +142,43 @@ def read_checkpoint(path) -> dict:
                               "re-download or re-train it") from None
     if not isinstance(blob, dict) or blob.get("format") != FORMAT:
         raise CheckpointError(f"{path} is not an mjembodied agent checkpoint (no '{FORMAT}' header)")
-    version = blob.get("format_version")
-    if version != FORMAT_VERSION:
-        raise CheckpointError(f"checkpoint {path} has format version {version}, this mjembodied reads "
-                              f"version {FORMAT_VERSION}; re-train it with this version "
-                              "(`mjembodied train ...`)")
+    return blob
+
+
+def _check_entries(blob: dict, path: Path) -> None:
     for key in ("kind", "config", "metrics", "state_dict", "digest"):
         if key not in blob:
             raise CheckpointError(f"checkpoint {path} lacks the {key!r} entry")
     if not isinstance(blob["state_dict"], dict) or not all(isinstance(v, torch.Tensor) for v in blob["state_dict"].values()):
         raise CheckpointError(f"checkpoint {path}: state_dict must map names to tensors")
-    if _digest(blob["config"], blob["state_dict"]) != blob["digest"]:
+    if not isinstance(blob["config"], str) or not isinstance(blob["metrics"], str):
+        raise CheckpointError(f"checkpoint {path}: config and metrics must be JSON strings")
+
+
+def read_checkpoint(path) -> dict:
+    """Load and verify a checkpoint's raw dict (``config`` / ``metrics`` decoded)."""
+    path = Path(path)
+    blob = _load_raw(path)
+    version = blob.get("format_version")
+    if version == _DIGESTED_V1:
+        raise CheckpointError(
+            f"checkpoint {path} has format version 1, whose digest covers its config and "
+            "weights but not its metrics, so an edit to them would go unseen; this mjembodied "
+            f"reads version {FORMAT_VERSION}. Re-train it, or, if you trust its metrics, re-seal "
+            f"it: python -m mjembodied.agents.checkpoint_upgrade {path}")
+    if version != FORMAT_VERSION:
+        raise CheckpointError(f"checkpoint {path} has format version {version}, this mjembodied reads "
+                              f"version {FORMAT_VERSION}; re-train it with this version "
+                              "(`mjembodied train ...`)")
+    _check_entries(blob, path)
+    try:
+        digest = file_digest(blob)
+    except TypeError as exc:
+        raise CheckpointError(f"checkpoint {path}: {exc}") from None
+    if digest != blob["digest"]:
         raise CheckpointError(f"checkpoint {path} was modified after it was written (its content "
-                              "digest does not match); refusing to load it")
+                              "digest over weights, config and metrics does not match); refusing "
+                              "to load it")
     try:
         blob["config"], blob["metrics"] = json.loads(blob["config"]), json.loads(blob["metrics"])
     except (TypeError, json.JSONDecodeError) as exc:
@@ -133,3 +213,28 @@ def load_checkpoint(path, kind: str | None = None, config: dict | None = None):
                               f"({str(exc).splitlines()[0]})") from None
     model.eval()
     return model, blob["metrics"]
+
+
+def upgrade_checkpoint(path) -> Path:
+    """Re-seal a format-version-1 checkpoint as version 2, in place (atomically).
+
+    Its old digest (config + weights) must match, so edited weights or config are still
+    refused; its metrics are taken as they are — version 1 never covered them, so upgrade
+    only files whose metrics you trust. Weights, config and metrics are written unchanged.
+    """
+    path = Path(path)
+    blob = _load_raw(path)
+    version = blob.get("format_version")
+    if version != _DIGESTED_V1:
+        raise CheckpointError(f"checkpoint {path} has format version {version}; only version "
+                              f"{_DIGESTED_V1} files need an upgrade")
+    _check_entries(blob, path)
+    if _digest(blob["config"], blob["state_dict"]) != blob["digest"]:
+        raise CheckpointError(f"checkpoint {path} was modified after it was written (its version-1 "
+                              "digest over config and weights does not match); not upgrading it")
+    blob = {k: v for k, v in blob.items() if k != "digest"}
+    blob["format_version"] = FORMAT_VERSION
+    blob["digest"] = file_digest(blob)
+    write_atomic(path, lambda tmp: torch.save(blob, tmp))
+    return path
+

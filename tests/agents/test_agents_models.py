@@ -116,17 +116,81 @@ def test_fused_planner_sequence_equals_the_step_loop(name):
     assert torch.allclose(g_fused, g_loop, atol=1e-5)
 
 
-def test_react_has_no_memory():
-    model = _build("nav-react").eval()
-    frame = np.random.default_rng(1).integers(0, 255, (224, 224, 3), dtype=np.uint8)
-    s = model.initial_state("what color is the sofa")
-    a1, s = model.act(frame, s)
-    for _ in range(3):
-        a, s = model.act(np.zeros_like(frame), s)
-    a2, _ = model.act(frame, s)
-    assert a1 == a2
-    assert not any(isinstance(m, (torch.nn.LSTM, torch.nn.GRUCell, torch.nn.LSTMCell))
+QUESTION = "what color is the sofa"
+
+
+def _memory_probe(model):
+    """Act on frames X, Z, Z, Z, X (X random, Z black) from a fresh state → (the 5 actions,
+    the planner's logits and states at each planner step, the frames)."""
+    x = np.random.default_rng(1).integers(0, 255, (224, 224, 3), dtype=np.uint8)
+    frames = [x, np.zeros_like(x), np.zeros_like(x), np.zeros_like(x), x]
+    logits, hiddens = [], []
+    step = model.planner_step
+
+    def spy(*args):
+        out = step(*args)
+        logits.append(out[0].detach().clone())
+        hiddens.append(out[1])
+        return out
+
+    model.planner_step = spy
+    try:
+        state, actions = model.initial_state(QUESTION), []
+        for f in frames:
+            a, state = model.act(f, state)
+            actions.append(a)
+    finally:
+        del model.planner_step
+    return actions, logits, hiddens, frames
+
+
+@pytest.mark.parametrize("which", ["untrained", "shipped"])
+def test_react_has_no_memory(which):
+    """The last step sees the first step's frame after three others: a reactive model gives
+    the same logits (not only the same argmax) — while its logits do depend on the frame."""
+    if which == "shipped" and not agents.checkpoint_path("nav-react").is_file():
+        pytest.skip("no shipped nav-react checkpoint")
+    model = agents.load("nav-react") if which == "shipped" else _build("nav-react").eval()
+    actions, logits, _, frames = _memory_probe(model)
+    assert len(logits) == 5                                   # a planner decision every step
+    assert actions[0] == actions[4] and torch.equal(logits[0], logits[4])
+    assert not torch.allclose(logits[0], logits[1])           # the frame matters
+    seq = torch.stack([as_frames(f)[0] for f in frames])
+    with torch.no_grad():
+        own = model.logits(seq, QUESTION)
+        other = model.logits(seq, QUESTION, prev_actions=torch.tensor([4, 3, 2, 1, 0]))
+    assert torch.allclose(own[0], own[4], atol=1e-6) and torch.allclose(own, other, atol=1e-6)
+    assert not any(isinstance(m, (torch.nn.LSTM, torch.nn.GRU, torch.nn.GRUCell, torch.nn.LSTMCell))
                    for n, m in model.named_modules() if not n.startswith("question"))
+
+
+@pytest.mark.parametrize("name", ["pacman", "nav-gru"])
+def test_the_memory_probe_catches_a_model_with_memory(name):
+    """The probe above must be able to fail. Untrained, a memory model's planner logits at the
+    last step already differ from the first step's; with weights that make the memory decide
+    (the previous action silenced, a head that reads left for the first step's planner state
+    and right for the last step's, forward and stop ruled out so the planner decides every
+    step) its actions differ too."""
+    model = _build(name).eval()
+    _, _, _, frames = _memory_probe(model)
+    seq = torch.stack([as_frames(f)[0] for f in frames])
+    with torch.no_grad():
+        own = model.logits(seq, QUESTION)
+    assert not torch.allclose(own[0], own[4], atol=1e-4)
+    with torch.no_grad():
+        model.act_embed.weight.zero_()
+        model.planner_head.weight.zero_()
+        model.planner_head.bias.copy_(torch.tensor([-1e3, 0.0, 0.0, -1e3]))
+    _, _, hiddens, _ = _memory_probe(model)
+    h1, h5 = model.planner_output(hiddens[0])[0], model.planner_output(hiddens[4])[0]
+    w = (h5 - h1) * (10.0 / float((h5 - h1).square().sum()))
+    with torch.no_grad():
+        model.planner_head.weight[1], model.planner_head.weight[2] = -w, w
+        model.planner_head.bias[1], model.planner_head.bias[2] = w @ (h1 + h5) / 2, -(w @ (h1 + h5)) / 2
+    actions, logits, _, _ = _memory_probe(model)
+    assert len(logits) == 5
+    assert (actions[0], actions[4]) == (1, 2)                  # left, then right on the same frame
+    assert not torch.equal(logits[0], logits[4])
 
 
 def test_unknown_names_suggest():

@@ -3,31 +3,15 @@
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import mjembodied  # noqa: F401  (first: headless GL backend before mujoco loads)
 import numpy as np
 import pytest
-from dm_control import mjcf
 
-from mjembodied.env.house import HouseInfo
-from mjembodied.env.robot import Robot
 from mjembodied.nav.planner import FORWARD, STOP, Lattice
-from mjembodied.nav.world import NavWorld, SpawnError
+from mjembodied.nav.world import SpawnError
 
-HOUSE = Path(__file__).parents[1] / "env" / "fixtures" / "tiny_house"
-
-
-@pytest.fixture(scope="module")
-def world():
-    arena = mjcf.from_path(str(HOUSE / "house.xml"))
-    robot = Robot()
-    arena.attach(robot.mjcf_model)
-    physics = mjcf.Physics.from_mjcf_model(arena)
-    w = NavWorld(physics.model.ptr, physics.data.ptr, HouseInfo.load(HOUSE),
-                 robot.config.collision_parts(), robot_body="robot/base")
-    yield w, physics
-    physics.free()
+# the ``world`` fixture (the fixture house's NavWorld) is in conftest.py
 
 
 def test_occupancy_follows_walls_furniture_and_footprint(world):
