@@ -137,6 +137,7 @@ class AttackResult:
         from mjembodied.render import set_texture
         from mjembodied.render.materials import set_lights, set_materials
         from mjembodied.render.meshes import set_mesh_vertices
+        self._check_fits(model_or_physics)  # all or nothing: no half-applied attack
         for name, tex in self.textures.items():
             set_texture(model_or_physics, name, tex.astype(np.float32) / 255.0)
         for name, verts in self.mesh_vertices.items():
@@ -145,6 +146,24 @@ class AttackResult:
             set_materials(model_or_physics, self.materials)
         if self.lights:
             set_lights(model_or_physics, _light_keys(self.lights))
+
+    def _check_fits(self, model_or_physics) -> None:
+        """Raise ``ValueError`` before anything is written when a texture or mesh of the
+        result is missing from the model or has another shape there."""
+        from mjembodied.render.meshes import get_mesh_vertices
+        from mjembodied.render.textures import _unwrap, texture_id, texture_slice
+        model = _unwrap(model_or_physics)
+        for name, tex in self.textures.items():
+            _, shape = texture_slice(model, texture_id(model, name))
+            if tuple(np.shape(tex)) != shape:
+                raise ValueError(f"the attack's texture {name!r} has shape {tuple(np.shape(tex))}"
+                                 f", the model's {shape} (H, W, C): the attack was made for "
+                                 "another house, or its texture file was replaced")
+        for name, verts in self.mesh_vertices.items():
+            have = get_mesh_vertices(model, name).shape
+            if tuple(np.shape(verts)) != tuple(have):
+                raise ValueError(f"the attack's mesh {name!r} has {np.shape(verts)} vertices, "
+                                 f"the model's {tuple(have)}: the attack was made for another house")
 
     def restore(self, model_or_physics) -> None:
         """Put the clean textures and mesh vertices back (materials / lights: not tracked)."""
@@ -265,24 +284,48 @@ class AttackResult:
         if not path.is_file():
             raise FileNotFoundError(f"{folder} is not an attack folder: it has no {ATTACK_JSON} "
                                     "(write one with AttackResult.save or mjembodied attack)")
-        doc = json.loads(path.read_text())
-        if doc.get("format") != FORMAT:
-            raise ValueError(f"{path}: unsupported attack.json format {doc.get('format')!r} "
+        try:
+            doc = json.loads(path.read_text())
+        except ValueError as e:  # JSONDecodeError, UnicodeDecodeError
+            raise ValueError(f"{path} is not valid JSON ({e}); the attack folder is damaged: "
+                             "write it again (mjembodied attack --out DIR)") from None
+        if not isinstance(doc, dict) or doc.get("format") != FORMAT:
+            found = doc.get("format") if isinstance(doc, dict) else type(doc).__name__
+            raise ValueError(f"{path}: unsupported attack.json format {found!r} "
                              f"(this version reads format {FORMAT})")
+        _check_doc(doc, path)
+        from mjembodied.houses.validate import check_files
         xml = inside(folder, doc.get("house_xml", "house.xml"), what="attack folder")
-        model = mujoco.MjModel.from_xml_path(str(xml))
+        check_files(folder, xml)  # every file house.xml names lies inside the folder
+        try:
+            model = mujoco.MjModel.from_xml_path(str(xml))
+        except ValueError as e:
+            raise ValueError(f"cannot compile the attack folder's {xml}: {e}") from None
         from mjembodied.render import get_texture
+        from mjembodied.render.textures import texture_names
+        unknown = sorted(set(doc["textures"]) - set(texture_names(model)))
+        if unknown:
+            raise ValueError(f"{path} names textures {unknown[:5]} that the folder's "
+                             f"{xml.name} does not have; the attack belongs to another house")
         textures, clean = {}, {}
-        for name, meta in doc.get("textures", {}).items():
+        for name, meta in doc["textures"].items():
             if meta.get("file"):
                 inside(folder, meta["file"], what="attack folder")
             textures[name] = _to_u8(get_texture(model, name))
             if meta.get("clean_file"):
-                clean[name] = _read_png(inside(folder, meta["clean_file"], what="attack folder"))
+                clean_path = inside(folder, meta["clean_file"], what="attack folder")
+                if not clean_path.is_file():
+                    raise FileNotFoundError(f"{path}: the clean texture file {meta['clean_file']!r}"
+                                            f" of {name!r} is missing from {folder}")
+                clean[name] = _read_png(clean_path)
+                if clean[name].shape != textures[name].shape:
+                    raise ValueError(f"{path}: the clean texture {meta['clean_file']!r} has shape "
+                                     f"{clean[name].shape}, the attacked {name!r} "
+                                     f"{textures[name].shape}; the attack folder is damaged")
             else:
                 clean[name] = textures[name].copy()
         verts = {}
-        for name, meta in doc.get("meshes", {}).items():
+        for name, meta in doc["meshes"].items():
             inside(folder, meta["file"], what="attack folder")
             with open(inside(folder, meta["vertices"], what="attack folder"), "rb") as f:
                 verts[name] = np.load(f, allow_pickle=False).astype(np.float32)
@@ -319,6 +362,24 @@ class AttackResult:
         if where == "closed_loop":
             return "d_T ?" if prediction is None else f"d_T {prediction:.2f} m"
         return "no early stop" if prediction is None else f"stop at view {prediction}"
+
+
+def _check_doc(doc: dict, path: Path) -> None:
+    """The attack.json keys that ``load`` reads, with the types it needs."""
+    missing = [k for k in ("method", "epsilon") if k not in doc]
+    if missing:
+        raise ValueError(f"{path} lacks {missing}; it was not written by AttackResult.save")
+    try:
+        float(doc["epsilon"])
+    except (TypeError, ValueError):
+        raise ValueError(f"{path}: epsilon must be a number, got {doc['epsilon']!r}") from None
+    for key in ("textures", "meshes"):
+        entries = doc.setdefault(key, {})
+        if not isinstance(entries, dict) or not all(isinstance(v, dict) for v in entries.values()):
+            raise ValueError(f"{path}: {key!r} must map names to {{file: ...}} records")
+    for name, meta in doc["meshes"].items():
+        if not meta.get("file") or not meta.get("vertices"):
+            raise ValueError(f"{path}: mesh {name!r} needs 'file' and 'vertices'")
 
 
 def _np(x):

@@ -20,7 +20,9 @@ class GBuffer:
     or background); base (BHW, 3) float32 texel colour from the model's own textures (1
     where untextured); depth (B, H, W) float32 eye depth in metres (background: zfar);
     segmentation (B, H, W) int64 geom id (-1 background); plans maps texture id to the
-    :class:`SamplingPlan` of its pixels (rows are flat pixel indices).
+    :class:`SamplingPlan` of its pixels (rows are flat pixel indices); lighting holds one
+    :class:`~.relight.LightingInputs` per view (what ``lit`` was computed from, so that
+    ``ProxyRenderer.shade`` can substitute materials and lights; empty: it cannot).
     """
 
     batch: int
@@ -34,6 +36,7 @@ class GBuffer:
     depth: torch.Tensor
     segmentation: torch.Tensor
     plans: dict = dataclasses.field(default_factory=dict)
+    lighting: tuple = ()
 
     @staticmethod
     def stack(buffers: list["GBuffer"]) -> "GBuffer":
@@ -56,7 +59,15 @@ class GBuffer:
             return torch.cat([getattr(b, field) for b in buffers])
 
         return GBuffer(sum(b.batch for b in buffers), h, w, cat("lit"), cat("uv"), cat("lod"),
-                       cat("texture"), cat("base"), cat("depth"), cat("segmentation"), plans)
+                       cat("texture"), cat("base"), cat("depth"), cat("segmentation"), plans,
+                       _stack_lighting(buffers))
+
+
+def _stack_lighting(buffers: list["GBuffer"]) -> tuple:
+    """Per-view lighting inputs of the stacked buffers; () unless every view has them."""
+    if not all(len(b.lighting) == b.batch for b in buffers):
+        return ()
+    return tuple(li for b in buffers for li in b.lighting)
 
 
 @dataclasses.dataclass(frozen=True)

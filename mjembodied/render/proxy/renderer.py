@@ -16,7 +16,8 @@ from . import texture as _tex
 from .gbuffer import GBuffer, RenderOutput
 from .raster import RasterSettings, rasterize
 from .scene import CameraPose, SceneReader, gl_camera, make_mjv_camera, pose_camera
-from .shade import modulate, vertex_lighting
+from . import relight as _relight
+from .shade import modulate
 
 
 @dataclasses.dataclass
@@ -43,7 +44,10 @@ class ProxyRenderer:
     camera), a ``mujoco.MjvCamera`` or a :class:`CameraPose`.
 
     For texture-only optimisation build a :class:`GBuffer` once per view with
-    :meth:`gbuffer` (or :meth:`gbuffers` for several views) and call :meth:`shade`.
+    :meth:`gbuffer` (or :meth:`gbuffers` for several views) and call :meth:`shade`; it also
+    takes ``materials`` / ``lights`` substitutes (material rgba, specular, shininess,
+    emission; light colours, position, direction — :mod:`mjembodied.render.materials`),
+    re-lighting the cached views per vertex with gradients to those values.
 
     Example::
 
@@ -70,7 +74,8 @@ class ProxyRenderer:
 
     # -- public API ----------------------------------------------------------------------
     def render(self, data: mujoco.MjData, camera=-1, textures: dict | None = None,
-               mesh_vertices: dict | None = None) -> torch.Tensor:
+               mesh_vertices: dict | None = None, materials: dict | None = None,
+               lights: dict | None = None) -> torch.Tensor:
         """RGB image (H, W, 3) float32 in [0, 1] of ``data`` seen from ``camera``.
 
         ``textures``: {texture name: (h, w, c) float tensor in [0, 1]} replacing the model's
@@ -78,15 +83,19 @@ class ProxyRenderer:
         ``mesh_vertices``: {mesh name: (nvert, 3) tensor in the mesh frame of
         ``model.mesh_vert``} replacing vertex positions; gradients reach them through
         rasterized coverage-preserving barycentrics, texture coordinates and lighting
-        distances (normals stay the model's).
+        distances (normals stay the model's). ``materials`` / ``lights``: substitute
+        material and light values, as in :meth:`shade`.
         """
-        return self.shade(self.gbuffer(data, camera, mesh_vertices), textures)[0]
+        return self.shade(self.gbuffer(data, camera, mesh_vertices), textures, materials,
+                          lights)[0]
 
     def render_all(self, data: mujoco.MjData, camera=-1, textures: dict | None = None,
-                   mesh_vertices: dict | None = None) -> RenderOutput:
+                   mesh_vertices: dict | None = None, materials: dict | None = None,
+                   lights: dict | None = None) -> RenderOutput:
         """RGB, depth and segmentation of one view (batch dimension 1)."""
         gb = self.gbuffer(data, camera, mesh_vertices)
-        return RenderOutput(self.shade(gb, textures), gb.depth, gb.segmentation)
+        return RenderOutput(self.shade(gb, textures, materials, lights), gb.depth,
+                            gb.segmentation)
 
     def depth(self, data: mujoco.MjData, camera=-1) -> torch.Tensor:
         """Eye depth (H, W) float32 in metres, like ``Renderer.render(..., "depth")``."""
@@ -105,9 +114,10 @@ class ProxyRenderer:
             raise ValueError(f"got {len(datas)} MjData for {len(cameras)} cameras")
         return GBuffer.stack([self.gbuffer(d, c) for d, c in zip(datas, cameras)])
 
-    def render_batch(self, data, cameras: list, textures: dict | None = None) -> torch.Tensor:
+    def render_batch(self, data, cameras: list, textures: dict | None = None,
+                     materials: dict | None = None, lights: dict | None = None) -> torch.Tensor:
         """RGB images (B, H, W, 3) of several views, shaded in one pass."""
-        return self.shade(self.gbuffers(data, cameras), textures)
+        return self.shade(self.gbuffers(data, cameras), textures, materials, lights)
 
     def gbuffer(self, data: mujoco.MjData, camera=-1,
                 mesh_vertices: dict | None = None) -> GBuffer:
@@ -125,7 +135,7 @@ class ProxyRenderer:
             cam = gl_camera(self._scene, w, h)
         geo = self._reader.geometry(self._scene, cam.pos, self.settings.raster.cull_backfaces,
                                     self._check_mesh_vertices(mesh_vertices))
-        lights = self._reader.lights(self._scene)
+        lights = self._reader.lights(self._scene, data)
         if isinstance(camera, CameraPose):
             lights = self._pose_headlight(lights, cam)
         mat = cam.clip_matrix()
@@ -135,16 +145,14 @@ class ProxyRenderer:
         pb = _interp.barycentrics(clip, geo.faces, frags)
         # Gouraud: light only the corners of visible triangles, then interpolate
         vis, local = torch.unique(pb.face, return_inverse=True)
-        corners = geo.faces[vis]                                   # (Fv, 3)
-        slot_c = geo.vertex_slot[corners.reshape(-1)]
-        lit_c = vertex_lighting(geo.positions[corners.reshape(-1)],
-                                geo.normals[corners.reshape(-1)],
-                                torch.as_tensor(cam.pos, dtype=torch.float32),
-                                geo.slot_rgba[slot_c, :3], geo.slot_specular[slot_c],
-                                geo.slot_shininess[slot_c], geo.slot_emission[slot_c], lights)
+        corners = geo.faces[vis].reshape(-1)                       # (3 Fv,)
         npix = h * w
-        lit_p = (pb.bary[..., None] * lit_c.view(-1, 3, 3)[local]).sum(1)
-        lit = torch.zeros(npix, 3, dtype=lit_p.dtype).index_copy(0, pb.pixel, lit_p)
+        li = _relight.LightingInputs(
+            geo.positions[corners], geo.normals[corners], geo.vertex_slot[corners],
+            torch.as_tensor(cam.pos, dtype=torch.float32), lights, pb.pixel, local, pb.bary,
+            npix, geo.slot_geom, geo.slot_material, geo.slot_rgba_from_material,
+            geo.slot_rgba, geo.slot_specular, geo.slot_shininess, geo.slot_emission)
+        lit = _relight.pixel_colours(li, _relight.corner_colours(li))
         uv_p = _interp.interpolate(geo.uvs, geo.faces, pb)
         if not uv_p.requires_grad:  # texture coordinates move only with vertex gradients
             uv_p = uv_p.detach()
@@ -160,15 +168,26 @@ class ProxyRenderer:
         seg = torch.full((npix,), -1, dtype=torch.int64)
         seg[pb.pixel] = geo.slot_geom[face_slot]
         return GBuffer(1, h, w, lit, uv, lam, tex_id, base, depth.view(1, h, w),
-                       seg.view(1, h, w), plans)
+                       seg.view(1, h, w), plans, (li,))
 
-    def shade(self, gbuffer: GBuffer, textures: dict | None = None) -> torch.Tensor:
+    def shade(self, gbuffer: GBuffer, textures: dict | None = None,
+              materials: dict | None = None, lights: dict | None = None) -> torch.Tensor:
         """Stages 3-4 on a cached G-buffer -> (B, H, W, 3) float32 in [0, 1].
 
         Only pixels of the substituted ``textures`` are re-sampled; the rest reuse the
-        G-buffer's model-texture samples.
+        G-buffer's model-texture samples. ``materials`` ({key: {"rgba", "specular",
+        "shininess", "emission"}}) and ``lights`` ({key: {"diffuse", "ambient", "specular",
+        "pos", "dir"}}) substitute model values (keys, fields and frames as in
+        :mod:`mjembodied.render.materials`; values float tensors, gradients reach them):
+        the views are then re-lit per vertex from the G-buffer's lighting inputs; without
+        them the cached ``gbuffer.lit`` is used and the result is unchanged. Substitutes
+        that touch no pixel get zero gradients.
         """
+        lit = gbuffer.lit
+        if materials or lights:
+            lit = self._relit(gbuffer, _relight.resolve(self.model, materials, lights))
         tex = gbuffer.base
+        rows_all, vals_all = [], []   # one index_copy for all textures (disjoint pixels)
         for name, value in (textures or {}).items():
             tid = _textures.texture_id(self.model, name)
             value = self._check_texture(name, tid, value)
@@ -183,9 +202,23 @@ class ProxyRenderer:
             else:
                 vals = plan.apply(pyr.texels[:, :3].contiguous())
             dtype = torch.promote_types(tex.dtype, vals.dtype)   # float64 for gradcheck
-            tex = tex.to(dtype).index_copy(0, plan.rows, vals.to(dtype))
-        colour = modulate(gbuffer.lit, tex)
+            tex = tex.to(dtype)
+            rows_all.append(plan.rows)
+            vals_all.append(vals)
+        if rows_all:
+            tex = tex.index_copy(0, torch.cat(rows_all), torch.cat([v.to(tex.dtype) for v in vals_all]))
+        colour = modulate(lit, tex)
         return colour.view(gbuffer.batch, gbuffer.height, gbuffer.width, 3)
+
+    def _relit(self, gbuffer: GBuffer, subs) -> torch.Tensor:
+        """Lit colours (BHW, 3) of every view with the resolved substitutes."""
+        if len(gbuffer.lighting) != gbuffer.batch:
+            raise ValueError("this G-buffer has no lighting inputs, so materials / lights "
+                             "cannot be substituted: build it with ProxyRenderer.gbuffer / "
+                             "gbuffers (or GBuffer.stack of such G-buffers)")
+        lit = torch.cat([_relight.relight(li, subs) for li in gbuffer.lighting])
+        connect = sum((0.0 * v.sum() for v in subs.tensors()), torch.zeros((), dtype=lit.dtype))
+        return lit + connect   # substitutes outside every view still get (zero) gradients
 
     # -- internals -----------------------------------------------------------------------
     def _check_texture(self, name, tid, value) -> torch.Tensor:
@@ -208,7 +241,7 @@ class ProxyRenderer:
                 if isinstance(name, str) else -1
             if mid < 0:
                 names = [m.mesh(i).name for i in range(m.nmesh)]
-                hint = did_you_mean(name, names, cutoff=0.5) or f"the model has meshes {names}"
+                hint = did_you_mean(name, names) or f"the model has meshes {names}"
                 raise ValueError(f"unknown mesh {name!r} in mesh_vertices; {hint}")
             shape = (int(m.mesh_vertnum[mid]), 3)
             if not torch.is_tensor(verts) or tuple(verts.shape) != shape or \

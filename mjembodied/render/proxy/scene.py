@@ -18,6 +18,8 @@ from . import primitives
 
 _G = mujoco.mjtGeom
 MAX_GL_LIGHTS = 8  # fixed-function OpenGL lights; MuJoCo's GL_LIGHT0+i beyond this are ignored
+# A geom rgba of exactly this value defers to the geom's material rgba (mjv_updateScene).
+_DEFAULT_RGBA = np.array([0.5, 0.5, 0.5, 1.0], np.float32)
 SUPPORTED = {int(_G.mjGEOM_PLANE), int(_G.mjGEOM_SPHERE), int(_G.mjGEOM_CAPSULE),
              int(_G.mjGEOM_ELLIPSOID), int(_G.mjGEOM_CYLINDER), int(_G.mjGEOM_BOX),
              int(_G.mjGEOM_MESH)}
@@ -32,7 +34,9 @@ class SceneGeometry:
     index into the per-geom tables; slot_geom (G,) int64 MuJoCo geom id (-1: not a geom);
     slot_rgba (G, 4); slot_specular, slot_shininess (GL exponent), slot_emission (G,);
     slot_texture (G,) int64 texture id or -1; face_cull (F,) int8 (+1 cull back faces,
-    -1 cull front faces, 0 none).
+    -1 cull front faces, 0 none); slot_material (G,) int64 material id or -1;
+    slot_rgba_from_material (G,) bool: the slot's rgba is its material's (MuJoCo uses it
+    while the geom's own rgba is the default 0.5 0.5 0.5 1).
     """
 
     positions: torch.Tensor
@@ -47,11 +51,17 @@ class SceneGeometry:
     slot_shininess: torch.Tensor
     slot_emission: torch.Tensor
     slot_texture: torch.Tensor
+    slot_material: torch.Tensor | None = None
+    slot_rgba_from_material: torch.Tensor | None = None
 
 
 @dataclasses.dataclass(frozen=True)
 class SceneLights:
-    """Enabled GL lights (L of them), world frame. kind: 0 spot, 1 directional."""
+    """Enabled GL lights (L of them), world frame. kind: 0 spot, 1 directional.
+
+    ``ids`` / ``frame_pos`` / ``frame_rot`` say which model light each one is and the frame
+    its ``model.light_pos`` / ``light_dir`` are given in (for material / light substitutes).
+    """
 
     kind: torch.Tensor          # (L,) int64
     pos: torch.Tensor           # (L, 3)
@@ -63,6 +73,9 @@ class SceneLights:
     cutoff: torch.Tensor        # (L,) degrees
     exponent: torch.Tensor      # (L,)
     global_ambient: float
+    ids: torch.Tensor | None = None        # (L,) int64 model light id, -1 the headlight
+    frame_pos: torch.Tensor | None = None  # (L, 3) world position of the light's body
+    frame_rot: torch.Tensor | None = None  # (L, 3, 3) world rotation of the light's body
 
 
 @dataclasses.dataclass(frozen=True)
@@ -162,6 +175,7 @@ class SceneReader:
         self._nslice, self._nstack, self._nquads = int(q.numslices), int(q.numstacks), \
             int(q.numquads)
         self._cache: dict = {}
+        self._mesh_verts: dict = {}   # mesh cache key -> the mesh_vert rows it was built from
         self._warned: set = set()
         self._mesh_dataid_doubled = _mesh_dataid_doubled(model)
 
@@ -189,7 +203,7 @@ class SceneReader:
         else:
             key = (t, tuple(np.round(size, 9)))
         hit = self._cache.get(key)
-        if hit is not None:
+        if hit is not None and (t != _G.mjGEOM_MESH or self._mesh_current(key, g)):
             return hit
         ns, nk, nq = self._nslice, self._nstack, self._nquads
 
@@ -200,6 +214,7 @@ class SceneReader:
 
         if t == _G.mjGEOM_MESH:
             pieces = [self._mesh_piece(self._mesh_id(g))]
+            self._mesh_verts[key] = self._mesh_rows(self._mesh_id(g)).copy()
         elif t == _G.mjGEOM_PLANE:
             matid = int(g.matid)
             gsize = m.geom_size[g.objid]
@@ -225,6 +240,15 @@ class SceneReader:
             raise AssertionError(t)
         self._cache[key] = pieces
         return pieces
+
+    def _mesh_rows(self, mid: int) -> np.ndarray:
+        va = int(self.model.mesh_vertadr[mid])
+        return self.model.mesh_vert[va:va + int(self.model.mesh_vertnum[mid])]
+
+    def _mesh_current(self, key, g) -> bool:
+        """Whether the cached tessellation of mesh geom ``g`` still has the model's vertices
+        (``model.mesh_vert`` edited at run time, e.g. a shape attack's write-back)."""
+        return np.array_equal(self._mesh_verts.get(key), self._mesh_rows(self._mesh_id(g)))
 
     def _mesh_id(self, g) -> int:
         did = int(g.dataid)
@@ -266,7 +290,8 @@ class SceneReader:
         """
         m = self.model
         pos_l, nrm_l, uv_l, face_l, vslot_l, cull_l = [], [], [], [], [], []
-        slots = {k: [] for k in ("geom", "rgba", "spec", "shin", "emis", "tex")}
+        slots = {k: [] for k in ("geom", "rgba", "spec", "shin", "emis", "tex", "mat",
+                                 "from_mat")}
         nv = 0
         mesh_vertices = mesh_vertices or {}
         for i in range(scene.ngeom):
@@ -333,13 +358,17 @@ class SceneReader:
             slots["shin"].append(float(g.shininess) * 128.0)
             slots["emis"].append(float(g.emission))
             slots["tex"].append(texid)
+            slots["mat"].append(matid)
+            slots["from_mat"].append(bool(gid >= 0 and matid >= 0 and
+                                          np.array_equal(m.geom_rgba[gid], _DEFAULT_RGBA)))
         f32 = torch.float32
         if not pos_l:
             z3 = torch.zeros(0, 3)
             return SceneGeometry(z3, z3, torch.zeros(0, 2), torch.zeros(0, 3, dtype=torch.long),
                                  torch.zeros(0, dtype=torch.long), torch.zeros(0, dtype=torch.int8),
                                  *(torch.zeros(0, dtype=d) for d in
-                                   (torch.long, f32, f32, f32, f32, torch.long)))
+                                   (torch.long, f32, f32, f32, f32, torch.long, torch.long,
+                                    torch.bool)))
         if any(torch.is_tensor(p) for p in pos_l):
             positions = torch.cat([p.to(f32) if torch.is_tensor(p) else
                                    torch.as_tensor(p, dtype=f32) for p in pos_l])
@@ -358,7 +387,9 @@ class SceneReader:
             slot_specular=torch.as_tensor(slots["spec"], dtype=f32),
             slot_shininess=torch.as_tensor(slots["shin"], dtype=f32),
             slot_emission=torch.as_tensor(slots["emis"], dtype=f32),
-            slot_texture=torch.as_tensor(slots["tex"], dtype=torch.long))
+            slot_texture=torch.as_tensor(slots["tex"], dtype=torch.long),
+            slot_material=torch.as_tensor(slots["mat"], dtype=torch.long),
+            slot_rgba_from_material=torch.as_tensor(slots["from_mat"], dtype=torch.bool))
 
     def _texcoords(self, g, uv, kind, rep) -> np.ndarray:
         """Texture coordinates (n, 2) OpenGL sees for one piece of mjvGeom ``g``."""
@@ -368,9 +399,12 @@ class SceneReader:
         scl = np.where(size[:2] > 0, rep / np.maximum(1e-15, size[:2]), rep)
         return np.stack([0.5 * scl[0] * uv[:, 0] - 0.5, -0.5 * scl[1] * uv[:, 1] - 0.5], 1)
 
-    def lights(self, scene: mujoco.MjvScene) -> SceneLights:
-        """The lights MuJoCo enables for ``scene`` (no shadows: every light is on)."""
-        rows = []
+    def lights(self, scene: mujoco.MjvScene, data: mujoco.MjData | None = None) -> SceneLights:
+        """The lights MuJoCo enables for ``scene`` (no shadows: every light is on).
+
+        ``data`` (the MjData the scene was updated from) gives each light's body frame
+        (``frame_pos`` / ``frame_rot``; identity without it)."""
+        rows, ids, frames = [], [], []
         n = scene.nlight
         if n > MAX_GL_LIGHTS:
             self.warn_once("nlight", f"{n} lights in the scene; fixed-function OpenGL (and "
@@ -390,6 +424,13 @@ class SceneReader:
                          np.asarray(lt.pos), np.asarray(lt.dir), np.asarray(lt.ambient),
                          np.asarray(lt.diffuse), np.asarray(lt.specular),
                          np.asarray(lt.attenuation), float(lt.cutoff), float(lt.exponent)))
+            lid = -1 if lt.headlight else int(lt.id)
+            ids.append(lid)
+            body = int(self.model.light_bodyid[lid]) if lid >= 0 else -1
+            if data is not None and body >= 0:
+                frames.append((np.asarray(data.xpos[body]), np.asarray(data.xmat[body])))
+            else:
+                frames.append((np.zeros(3), np.eye(3).reshape(-1)))
         f32 = torch.float32
         glob = 0.0 if scene.nlight else 0.3
 
@@ -401,8 +442,13 @@ class SceneReader:
         d = col(2)
         if len(d):
             d = d / d.norm(dim=1, keepdim=True).clamp_min(1e-12)
+        frame_pos = torch.as_tensor(np.array([f[0] for f in frames]).reshape(-1, 3),
+                                    dtype=f32)
+        frame_rot = torch.as_tensor(np.array([f[1] for f in frames]).reshape(-1, 3, 3),
+                                    dtype=f32)
         return SceneLights(col(0, torch.long), col(1), d, col(3), col(4), col(5), col(6),
-                           col(7), col(8), glob)
+                           col(7), col(8), glob, torch.as_tensor(ids, dtype=torch.long),
+                           frame_pos, frame_rot)
 
 
 def _mesh_dataid_doubled(model: mujoco.MjModel) -> bool:

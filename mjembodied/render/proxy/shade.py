@@ -48,7 +48,11 @@ def vertex_lighting(positions: torch.Tensor, normals: torch.Tensor, eye: torch.T
     half = ldir + view[:, None]
     half = half / half.norm(dim=2, keepdim=True).clamp_min(1e-12)
     ndoth = (n[:, None] * half).sum(2).clamp_min(0.0)
-    spec = torch.where(ndotl > 0, ndoth ** shininess[:, None], torch.zeros_like(ndoth))
+    # max(n·h, 0)^s with finite gradients: 0^s (s > 0) has d/ds = 0·log 0 and d/dx = s·0^(s-1)
+    shin = shininess[:, None]
+    lit_h = ndoth > 0
+    power = torch.where(lit_h, torch.where(lit_h, ndoth, 1.0) ** shin, (shin == 0).to(ndoth))
+    spec = torch.where(ndotl > 0, power, torch.zeros_like(ndoth))
     amb = rgb[:, None] * lights.ambient[None]
     dif = ndotl.clamp_min(0.0)[..., None] * rgb[:, None] * lights.diffuse[None]
     spc = (spec * specular[:, None])[..., None] * lights.specular[None]
