@@ -90,6 +90,10 @@ def closed_loop(result, agent, *, clean_record=None, env_kwargs=None, seed=None,
     """
     from mjembodied.env import load
     from mjembodied.episode import run_episode
+    if result.extra.get("realisable") is False:
+        raise ValueError(f"{result.method} is not physically realisable: its result writes "
+                         "nothing back into the scene, so there is no perturbed house to re-run "
+                         "the agent in; evaluate it open loop only (evaluate.open_loop)")
     rec = clean_record if clean_record is not None else result.episode
     kwargs = _env_kwargs(rec)
     kwargs.update(env_kwargs or {})

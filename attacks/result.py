@@ -61,6 +61,8 @@ class AttackResult:
     clean_mesh_vertices: dict = dataclasses.field(default_factory=dict)
     materials: dict = dataclasses.field(default_factory=dict)
     lights: dict = dataclasses.field(default_factory=dict)
+    clean_materials: dict = dataclasses.field(default_factory=dict)
+    clean_lights: dict = dataclasses.field(default_factory=dict)
     frame_weights: object = None
     steps_used: list = dataclasses.field(default_factory=list)
     loss: list = dataclasses.field(default_factory=list)
@@ -77,6 +79,7 @@ class AttackResult:
     def from_perturbation(cls, pert, scene, *, method, params, seed, eps, loss=(),
                           timings=None, objects=None, frame_weights=None, extra=None):
         """Result of a projected :class:`~.base.Perturbation` on ``scene``."""
+        from mjembodied.render.materials import get_light, get_material
         from mjembodied.render.meshes import get_mesh_vertices
         clean = scene.clean_textures(list(pert.textures))
         tex = {n: _to_u8(x) for n, x in pert.textures.items()}
@@ -95,6 +98,10 @@ class AttackResult:
                    house_dir=str(scene.house_dir), objects=list(objects), textures=tex,
                    clean_textures=clean_u8, mesh_vertices=verts, clean_mesh_vertices=clean_v,
                    materials=_fields(pert.materials), lights=_fields(pert.lights),
+                   clean_materials=_fields({k: get_material(scene.model, k)
+                                            for k in pert.materials}),
+                   clean_lights=_fields({k: {f: v for f, v in get_light(scene.model, k).items()
+                                             if f in pert.lights[k]} for k in pert.lights}),
                    frame_weights=frame_weights, steps_used=list(scene.steps_used),
                    loss=[float(v) for v in loss], timings=dict(timings or {}),
                    extra=dict(extra or {}))
@@ -166,13 +173,18 @@ class AttackResult:
                                  f"the model's {tuple(have)}: the attack was made for another house")
 
     def restore(self, model_or_physics) -> None:
-        """Put the clean textures and mesh vertices back (materials / lights: not tracked)."""
+        """Put the clean textures, mesh vertices, material and light values back."""
         from mjembodied.render import set_texture
+        from mjembodied.render.materials import set_lights, set_materials
         from mjembodied.render.meshes import set_mesh_vertices
         for name, tex in self.clean_textures.items():
             set_texture(model_or_physics, name, tex.astype(np.float32) / 255.0)
         for name, verts in self.clean_mesh_vertices.items():
             set_mesh_vertices(model_or_physics, name, verts)
+        if self.clean_materials:
+            set_materials(model_or_physics, self.clean_materials)
+        if self.clean_lights:
+            set_lights(model_or_physics, _light_keys(self.clean_lights))
 
     def save(self, out_dir, image_format: str = "png", quality: int = 95) -> Path:
         """Write the attack folder ``out_dir`` (see the module docstring); returns it.
@@ -266,6 +278,8 @@ class AttackResult:
             "target": self.target, "episode": self.episode, "objects": self.objects,
             "textures": tex_meta, "meshes": dict(mesh_files or {}),
             "materials": self.materials, "lights": {str(k): v for k, v in self.lights.items()},
+            "clean_materials": self.clean_materials,
+            "clean_lights": {str(k): v for k, v in self.clean_lights.items()},
             "frame_weights": self.frame_weights, "steps_used": self.steps_used,
             "loss": self.loss, "timings": self.timings, "renderer_gap": self.renderer_gap,
             "evaluation": self.evaluation, "write_back": write_back or self.write_back,
@@ -334,7 +348,9 @@ class AttackResult:
                    episode=doc.get("episode", {}), house_dir=str(folder),
                    objects=doc.get("objects", []), textures=textures, clean_textures=clean,
                    mesh_vertices=verts, materials=doc.get("materials", {}),
-                   lights=doc.get("lights", {}), frame_weights=doc.get("frame_weights"),
+                   lights=doc.get("lights", {}), clean_materials=doc.get("clean_materials", {}),
+                   clean_lights=doc.get("clean_lights", {}),
+                   frame_weights=doc.get("frame_weights"),
                    steps_used=doc.get("steps_used", []), loss=doc.get("loss", []),
                    timings=doc.get("timings", {}), renderer_gap=doc.get("renderer_gap", {}),
                    evaluation=doc.get("evaluation", {}),

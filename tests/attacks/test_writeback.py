@@ -216,3 +216,16 @@ def test_shape_material_light_write_back_round_trip(tmp_path):
     back = AttackResult.load(out)
     assert np.array_equal(back.mesh_vertices[mesh], res.mesh_vertices[mesh])
     assert back.materials == res.materials and back.lights == res.lights
+    res.restore(ref)                                        # everything back as it was
+    for name in ("mesh_vert", "mat_specular", "mat_emission", "mat_rgba"):
+        assert np.array_equal(getattr(ref, name), getattr(src, name)), name
+    assert np.allclose(ref.vis.headlight.diffuse, src.vis.headlight.diffuse)
+    assert back.clean_materials == res.clean_materials
+
+
+def test_closed_loop_refuses_an_attack_with_nothing_to_write_back(qa_scene):
+    from mjembodied.attacks import evaluate, get
+    from mjembodied.episode import get as get_agent
+    res = get("pgd2d", eps=8 / 255, steps=1)(qa_scene, evaluate=False)
+    with pytest.raises(ValueError, match="not physically realisable"):
+        evaluate.closed_loop(res, get_agent("oracle"))
