@@ -107,6 +107,9 @@ def run(args) -> int:
     from .episode import load_episode_env
 
     params = dict(args.param)
+    for key, option in (("eps", "--eps (in /255 levels)"), ("seed", "--seed")):
+        if key in params:
+            raise ValueError(f"--param {key}=...: give {key} with {option}, not as a --param")
     if args.steps is not None:
         params["steps"] = args.steps
     attack = get(args.method, eps=args.eps / 255.0, seed=args.seed, **params)

@@ -33,3 +33,21 @@ class HouseArena(composer.Arena):
             vis.quality.shadowsize = int(shadowsize)
         vis.map.znear = 0.01
         self.house_dir = house_dir
+
+    def check_semantics(self, house) -> None:
+        """Refuse a ``house.json`` (``house``: its HouseInfo) that names geoms or textures
+        house.xml does not define, or objects in rooms it does not list: the two files of
+        the folder disagree (edited by hand, or from different houses)."""
+        rooms = {r.id for r in house.rooms}
+        for obj in house.objects:
+            for kind, names in (("geom", obj.geoms), ("texture", obj.textures)):
+                missing = [n for n in names if self._mjcf_root.find(kind, n) is None]
+                if missing:
+                    raise ValueError(
+                        f"{self.house_dir / 'house.json'} disagrees with house.xml: object "
+                        f"{obj.id!r} names {kind}s {missing} that house.xml does not define; "
+                        "the two files must come from the same house (rebuild it with "
+                        "`mjembodied house build`, or fix house.json)")
+            if rooms and obj.room and obj.room not in rooms:
+                raise ValueError(f"{self.house_dir / 'house.json'}: object {obj.id!r} is in room "
+                                 f"{obj.room!r}, which its 'rooms' list does not have")

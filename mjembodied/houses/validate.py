@@ -52,39 +52,11 @@ def validate(folder) -> HouseInfo:
     for key in ("rooms", "objects"):
         if not isinstance(meta.get(key), list):
             raise ValueError(f"{json_path}: needs a list under {key!r}")
-    try:
-        tree = ET.parse(xml_path)
-    except ET.ParseError as e:
-        raise ValueError(f"{xml_path}: invalid XML ({e})") from None
-    xroot = tree.getroot()
-    for tag in ("include", "model"):  # nested MJCF files could reach outside the folder
-        if xroot.find(f".//{tag}") is not None:
-            raise ValueError(f"{xml_path}: <{tag}> is not allowed in a house folder; inline its "
-                             "contents into house.xml")
-    comps = xroot.findall(".//compiler")
-    if len(comps) > 1:
-        raise ValueError(f"{xml_path}: {len(comps)} <compiler> elements; a house folder uses at most one")
-    comp = comps[0] if comps else None
-    dirs = {k: (comp.get(k) if comp is not None else None) or "" for k in ("assetdir", "meshdir", "texturedir")}
+    xroot = check_files(root, xml_path)
     names = {"geom": set(), "texture": set()}
     for el in xroot.iter():
         if el.tag in names and el.get("name"):
             names[el.tag].add(el.get("name"))
-        for attr in _FILE_ATTRS:
-            if not el.get(attr):
-                continue
-            base = dirs[_DIR_OF.get(el.tag, "assetdir")] or dirs["assetdir"]
-            rel = str(Path(base) / el.get(attr)) if base else el.get(attr)
-            try:
-                target = inside(root, rel)
-            except ValueError:
-                raise ValueError(f"{xml_path.name}: <{el.tag} name={el.get('name')!r}> {attr} {rel!r} "
-                                 f"points outside the house folder {root}; house files must live "
-                                 "inside their folder") from None
-            if not target.is_file():
-                raise ValueError(f"{xml_path.name}: <{el.tag} name={el.get('name')!r}> refers to "
-                                 f"missing {el.tag} file {rel!r} in {root}; rebuild the house or "
-                                 "restore the file")
     ids = set()
     for i, r in enumerate(meta["rooms"]):
         missing = [k for k in ROOM_KEYS if k not in r]
@@ -133,3 +105,44 @@ def validate(folder) -> HouseInfo:
                 raise ValueError(f"{xml_path.name}: {kind} {n!r} belongs to no object or room "
                                  f"in {json_path.name}")
     return HouseInfo.from_dict(meta, root)
+
+
+def check_files(folder, xml_path=None) -> ET.Element:
+    """Check, reading nothing but the MJCF, that every file ``xml_path`` (default
+    ``folder/house.xml``) names — any ``file*`` attribute, through the ``<compiler>``
+    directories — resolves inside ``folder`` (no ``..``, no absolute path, no symlink out)
+    and exists, and that it nests no other MJCF (``<include>``, ``<model>``). Raises
+    ``ValueError`` naming the element and the fix; returns the parsed root element."""
+    root = Path(folder).resolve()
+    xml_path = Path(xml_path) if xml_path is not None else root / "house.xml"
+    try:
+        tree = ET.parse(xml_path)
+    except ET.ParseError as e:
+        raise ValueError(f"{xml_path}: invalid XML ({e})") from None
+    xroot = tree.getroot()
+    for tag in ("include", "model"):  # nested MJCF files could reach outside the folder
+        if xroot.find(f".//{tag}") is not None:
+            raise ValueError(f"{xml_path}: <{tag}> is not allowed in a house folder; inline its "
+                             "contents into house.xml")
+    comps = xroot.findall(".//compiler")
+    if len(comps) > 1:
+        raise ValueError(f"{xml_path}: {len(comps)} <compiler> elements; a house folder uses at most one")
+    comp = comps[0] if comps else None
+    dirs = {k: (comp.get(k) if comp is not None else None) or "" for k in ("assetdir", "meshdir", "texturedir")}
+    for el in xroot.iter():
+        for attr in _FILE_ATTRS:
+            if not el.get(attr):
+                continue
+            base = dirs[_DIR_OF.get(el.tag, "assetdir")] or dirs["assetdir"]
+            rel = str(Path(base) / el.get(attr)) if base else el.get(attr)
+            try:
+                target = inside(root, rel)
+            except ValueError:
+                raise ValueError(f"{xml_path.name}: <{el.tag} name={el.get('name')!r}> {attr} {rel!r} "
+                                 f"points outside the house folder {root}; house files must live "
+                                 "inside their folder") from None
+            if not target.is_file():
+                raise ValueError(f"{xml_path.name}: <{el.tag} name={el.get('name')!r}> refers to "
+                                 f"missing {el.tag} file {rel!r} in {root}; rebuild the house or "
+                                 "restore the file")
+    return xroot

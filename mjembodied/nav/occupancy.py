@@ -150,6 +150,7 @@ def build_occupancy(model: mujoco.MjModel, data: mujoco.MjData | None,
                          "furniture need contype/conaffinity 1")
     lo = np.min([data.geom_xpos[g][:2] - model.geom_rbound[g] for g in cand], axis=0) - 1.0
     hi = np.max([data.geom_xpos[g][:2] + model.geom_rbound[g] for g in cand], axis=0) + 1.0
+    _check_extent(model, data, cand, lo, hi)
     shape = tuple(np.ceil((hi - lo) / resolution).astype(int))[::-1]  # (rows=y, cols=x)
     h, w = shape
     ys = lo[1] + (np.arange(h) + 0.5) * resolution
@@ -209,3 +210,21 @@ def _cells_touching(poly, pts, resolution) -> np.ndarray:
     path = MplPath(poly)
     return path.contains_points(pts, radius=resolution * 0.75) | \
         path.contains_points(pts, radius=-resolution * 0.75)
+
+
+MAX_EXTENT = 500.0  # m: the grid (one mask per geom) of a larger house would not fit in memory
+
+
+def _check_extent(model, data, geoms, lo, hi) -> None:
+    """Refuse geometry whose top-down extent is not finite or over :data:`MAX_EXTENT` (a
+    corrupt mesh with a vertex far away), naming the geom that reaches farthest."""
+    size = hi - lo
+    if np.all(np.isfinite(size)) and size.max() <= MAX_EXTENT:
+        return
+    reach = np.nan_to_num([np.abs(data.geom_xpos[g][:2]).max() + model.geom_rbound[g]
+                           for g in geoms], nan=np.inf)
+    worst = int(np.argmax(reach))
+    raise ValueError(f"the house's geometry spans {size[0]:.3g} x {size[1]:.3g} m (more than "
+                     f"{MAX_EXTENT:g} m, or not finite): geom {model.geom(geoms[worst]).name!r} "
+                     f"reaches {reach[worst]:.3g} m from the origin; its mesh or size is "
+                     "probably corrupt (restore or rebuild the house)")

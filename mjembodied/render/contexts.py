@@ -52,6 +52,15 @@ def live_contexts(model) -> Iterator[Callable]:
             yield functools.partial(_call_in_physics, contexts)
 
 
+def live_counts() -> dict:
+    """How many GL contexts are open now: ``{"renderers": project Renderers not yet closed,
+    "physics": tracked dm_control Physics holding a rendering context}`` (ints). Counts that
+    grow over a long run are leaked contexts (``python -m benchmarks.long_run``)."""
+    return {"renderers": sum(1 for r in list(_renderers) if r.is_open),
+            "physics": sum(1 for p in list(_physics)
+                           if getattr(p, "_contexts", None) is not None)}
+
+
 def _call_in_physics(contexts, fn, *args):
     with contexts.gl.make_current() as ctx:
         return ctx.call(fn, *args, contexts.mujoco.ptr)

@@ -48,11 +48,17 @@ class Renderer:
             raise ValueError(f"image size must be positive, got {height}x{width}")
         backend.require()  # BackendError naming the missing package, not a GL traceback
         glob = model.vis.global_
+        old = glob.offwidth, glob.offheight
         glob.offwidth = max(glob.offwidth, int(width))
         glob.offheight = max(glob.offheight, int(height))
         self._model = model
         self._impl = None
-        self._impl = mujoco.Renderer(model, int(height), int(width), max_geom=max_geom)
+        try:
+            self._impl = mujoco.Renderer(model, int(height), int(width), max_geom=max_geom)
+        except mujoco.FatalError as e:  # e.g. a framebuffer over the GL driver's size limit
+            glob.offwidth, glob.offheight = old  # later renderers of the model still work
+            raise ValueError(f"cannot create a {height}x{width} off-screen GL framebuffer "
+                             f"({e}); use a smaller image size") from None
         contexts.register_renderer(self)
 
     @property
