@@ -2,12 +2,14 @@
 
 ``mjembodied.agents.load(name)`` returns a ready model from its shipped checkpoint for
 ``pacman``, ``nav-gru``, ``nav-react``, ``vis-vgg``, ``qa``, ``evr`` (and the blind baseline
-``qa-question-only``). Every model takes frames as float ``(N, 3, H, W)`` (or ``(N, H, W, 3)``)
+``qa-question-only``), frozen (eval mode, no parameter gradients: a victim). Every model takes
+frames as float ``(N, 3, H, W)`` (or ``(N, H, W, 3)``; a batch of episodes ``(B, N, ...)``)
 tensors in [0, 1] and offers ``logits(frames, ...)`` (differentiable, for attacks),
 ``features(frames, layer=NAME)`` and ``layer_names``; navigators ``initial_state(question)``
 and ``act(observation, state) -> (action, state)``; QA ``answer(frames, question)``, EVR
 ``answer(frames, box=target_box)`` (the EVR task's ``target_box`` observation; models with
-``uses_box`` take ``box=`` in ``logits`` too).
+``uses_box`` take ``box=`` in ``logits`` too). ``EmbodiedAgent(navigator, answerer)`` /
+``agent(name)`` pair them for :func:`mjembodied.episode.run_episode`.
 """
 
 from .checkpoint import CheckpointError, load_checkpoint, read_checkpoint, save_checkpoint

@@ -12,11 +12,12 @@
   targets) would be ambiguous.
 * ``qa-question-only`` — :class:`QuestionOnlyModel`: question LSTM → MLP, the blind baseline.
 
-``logits(frames, question, box=None)`` takes the frames of ONE episode ``(T, 3, H, W)`` (or
+``logits(frames, question, box=None)`` takes the frames of one episode ``(T, 3, H, W)`` (or
 channel-last) — all of them, or a window kept by :func:`mjembodied.episode.window.keep_window`
 — and returns ``(1, A)`` from the frames :func:`frame_rows` picks (``box``: the target box of
-models with ``uses_box``, EVR); training uses ``forward_features`` on cached per-frame
-features ``(B, 5, D)``.
+models with ``uses_box``, EVR); a batch of episodes ``(B, T, ...)`` gives ``(B, A)`` (what an
+attack averaging over many views uses). Training uses ``forward_features`` on cached
+per-frame features ``(B, 5, D)``.
 """
 
 from __future__ import annotations
@@ -123,19 +124,47 @@ class _Pooled(EmbodiedModel):
         return (logits, att.view(B, self.heads, T, h * w)) if return_attention else logits
 
     def logits(self, frames, question=None, return_features: str | None = None, box=None):
-        """Frames of one episode (see :func:`frame_rows`) → ``(1, A)`` logits (and the named
-        layer's maps of each distinct frame read, in episode order); ``box``: the target box
-        (x0, y0, x1, y1) in the first frame, for models with ``uses_box``."""
-        frames, slots = self.select(frames)
-        if return_features:
-            feats, maps = self.encode(frames, return_layer=return_features)
+        """Frames of one episode (see :func:`frame_rows`) → ``(1, A)`` logits, or of a batch
+        of episodes of equal length ``(B, T, 3, H, W)`` / ``(B, T, H, W, 3)`` → ``(B, A)``
+        (each row as that episode's own call gives it, to float rounding). With
+        ``return_features=LAYER`` also the layer's maps of each distinct frame read, in
+        episode order (``(U, C, h, w)``; batched ``(B, U, C, h, w)``). ``question``: a string
+        (every episode's), B strings or int64 tokens ``(B, L)``; ``box``: the target box
+        (x0, y0, x1, y1) in the first frame, ``(4,)`` or ``(B, 4)``, for models with
+        ``uses_box``."""
+        batched = getattr(frames, "ndim", 4) == 5
+        if batched:
+            b, t = frames.shape[:2]
+            rows = frame_rows(t, self.reads_first)
+            used = sorted(set(rows))
+            picked = frames[:, used]
+            picked = as_frames(picked.reshape(b * len(used), *picked.shape[2:]))
+            slots = [used.index(r) for r in rows]
         else:
-            feats, maps = self.encode(frames), None
-        feats = feats[slots]
+            b = 1
+            picked, slots = self.select(frames)
+        if return_features:
+            feats, maps = self.encode(picked, return_layer=return_features)
+        else:
+            feats, maps = self.encode(picked), None
+        feats = feats.view(b, -1, feats.shape[-1])[:, slots]
         if self.uses_question and question is None:
             raise ValueError(f"{self.name_for_errors()} needs the question")
-        tokens = self.question_tokens(question) if self.uses_question else None
-        out = self.forward_features(feats.unsqueeze(0), tokens, box=None if box is None else torch.as_tensor(box)[None])
+        tokens = None
+        if self.uses_question:
+            tokens = self.question_tokens(question)
+            if tokens.shape[0] not in (1, b):
+                raise ValueError(f"got {tokens.shape[0]} questions for {b} episodes")
+            tokens = tokens.expand(b, -1)
+        if box is not None:
+            box = torch.as_tensor(box)
+            if box.numel() not in (4, 4 * b):
+                raise ValueError(f"target box must be (x0, y0, x1, y1) per episode ({b} episodes), "
+                                 f"got shape {tuple(box.shape)}")
+            box = box.reshape(-1, 4).expand(b, 4)
+        out = self.forward_features(feats, tokens, box=box)
+        if return_features and batched:
+            maps = maps.view(b, -1, *maps.shape[1:])
         return (out, maps) if return_features else out
 
     def select(self, frames) -> tuple[torch.Tensor, list[int]]:
@@ -197,9 +226,14 @@ class QuestionOnlyModel(EmbodiedModel):
         return self.head(self.question(tokens))
 
     def logits(self, frames=None, question=None, return_features=None, box=None):
+        """``(1, A)`` from the question alone; ``(B, A)`` for B questions, or for a batch of
+        episodes' frames ``(B, T, ...)`` sharing one question string."""
         if question is None:
             raise ValueError("qa-question-only needs the question")
-        return self.head(self.question(self.question_tokens(question)))
+        tokens = self.question_tokens(question)
+        if getattr(frames, "ndim", 4) == 5 and tokens.shape[0] == 1:
+            tokens = tokens.expand(frames.shape[0], -1)
+        return self.head(self.question(tokens))
 
     @torch.no_grad()
     def answer(self, frames, question=None, box=None) -> str:

@@ -1,8 +1,10 @@
 """The interface every agent model shares.
 
-* ``logits(frames, ...)`` — differentiable map from a batch of frames (see
+* ``logits(frames, ...)`` — differentiable map from the frames of an episode (see
   :func:`mjembodied.agents.frames.as_frames`: float ``(N, 3, H, W)`` or ``(N, H, W, 3)`` in
-  [0, 1]) to the model's logits; attacks differentiate through it.
+  [0, 1]), or of a batch of episodes ``(B, N, ...)``, to the model's logits; attacks
+  differentiate through it. Models from :func:`mjembodied.agents.load` come frozen
+  (:meth:`EmbodiedModel.freeze`: eval mode, no parameter gradients).
 * ``features(frames, layer=NAME)`` — the named encoder layer's feature maps ``(N, C, h, w)``,
   in the same graph as ``logits`` when called via ``logits(..., return_features=NAME)``.
 * ``layer_names`` — the layers ``features`` accepts.
@@ -89,10 +91,21 @@ class EmbodiedModel(nn.Module):
     def name_for_errors(self) -> str:
         return self.config.get("name", type(self).__name__)
 
+    def freeze(self) -> "EmbodiedModel":
+        """A victim / inference model: eval mode, no gradients to any parameter (gradients
+        still flow to the input frames). :func:`mjembodied.agents.load` returns models so."""
+        self.eval()
+        for p in self.parameters():
+            p.requires_grad_(False)
+        return self
+
     def freeze_encoder(self) -> None:
-        """Fix the pre-trained encoder (eval-mode BatchNorm, no gradients to its weights) but
-        for the blocks from ``tune`` on (their BatchNorm statistics stay fixed too); gradients
-        still flow through it to the input frames."""
+        """Set the model up for training its heads: every parameter trainable again (also
+        after :meth:`freeze`) but the pre-trained encoder's (eval-mode BatchNorm, no gradients
+        to its weights), except the blocks from ``tune`` on (their BatchNorm statistics stay
+        fixed too); gradients still flow through it to the input frames."""
+        for p in self.parameters():
+            p.requires_grad_(True)
         self.encoder.eval()
         for p in self.encoder.parameters():
             p.requires_grad_(False)

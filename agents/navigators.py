@@ -20,12 +20,12 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from mjembodied.env.controller import ACTIONS, FORWARD, LEFT, RIGHT, STOP  # noqa: F401 (re-exported)
+
 from .base import EmbodiedModel
 from .encoders import QuestionEncoder
 from .observations import frame_of
 
-ACTIONS = ("forward", "left", "right", "stop")
-FORWARD, LEFT, RIGHT, STOP = range(4)
 START = 4  # previous-action token at the first planner step
 MAX_FORWARD = 5
 
@@ -142,30 +142,51 @@ class Navigator(EmbodiedModel):
 
     # ---- attack path ----------------------------------------------------------------
     def logits(self, frames, question, prev_actions=None, return_features: str | None = None):
-        """Planner action logits ``(N, 4)`` for a sequence of N frames of one episode.
+        """Planner action logits for a sequence of frames of one episode, ``(T, 4)``, or for a
+        batch of episodes of equal length, ``(B, T, 4)``.
 
-        ``prev_actions``: int64 ``(N,)`` previous planner action per step (``START`` = 4 first);
-        None → the model's own argmax decisions (teacher-free rollout over the given frames).
-        With ``return_features=LAYER`` also returns that layer's maps ``(N, C, h, w)``.
+        ``frames``: ``(T, 3, H, W)`` / ``(T, H, W, 3)`` (see
+        :func:`~mjembodied.agents.frames.as_frames`) or ``(B, T, ...)`` of those.
+        ``question``: a string (every episode's), B strings, or int64 tokens ``(B, L)``.
+        ``prev_actions``: int64 ``(T,)`` / ``(B, T)`` previous planner action per step
+        (``START`` = 4 first); None → the model's own argmax decisions (teacher-free rollout
+        over the given frames). With ``return_features=LAYER`` also returns that layer's maps
+        ``(T, C, h, w)`` / ``(B, T, C, h, w)``. A batch gives each episode's logits as its
+        own call does (to float rounding).
         """
+        batched = getattr(frames, "ndim", 4) == 5
+        if batched:
+            b, t = frames.shape[:2]
+            frames = frames.reshape(b * t, *frames.shape[2:])
+        else:
+            b, t = 1, None
         if return_features:
             feats, maps = self.encode(frames, return_layer=return_features)
         else:
             feats, maps = self.encode(frames), None
-        q = self.question(self.question_tokens(question))
-        img = self.image(feats, q.expand(feats.shape[0], -1))
+        t = feats.shape[0] // b if t is None else t
+        tokens = self.question_tokens(question)
+        if tokens.shape[0] not in (1, b):
+            raise ValueError(f"got {tokens.shape[0]} questions for {b} episodes")
+        q = self.question(tokens).expand(b, -1)
+        img = self.image(feats, q.repeat_interleave(t, 0)).view(b, t, -1)
         if prev_actions is not None:  # teacher-forced: the fused recurrence
-            if prev_actions.numel() != img.shape[0]:
-                raise ValueError(f"prev_actions must give one previous action per frame: {img.shape[0]} "
+            prev_actions = torch.as_tensor(prev_actions)
+            if prev_actions.numel() != b * t:
+                raise ValueError(f"prev_actions must give one previous action per frame: {b * t} "
                                  f"frames, {prev_actions.numel()} actions")
-            logits, _ = self.planner_sequence(img.unsqueeze(0), q, prev_actions.long().view(1, -1))
-            return (logits[0], maps) if return_features else logits[0]
-        out, hidden, prev = [], None, torch.tensor([START])
-        for t in range(img.shape[0]):
-            logit, hidden = self.planner_step(img[t:t + 1], q, prev, hidden)
-            out.append(logit)
-            prev = logit.argmax(1).detach()
-        logits = torch.cat(out)
+            logits, _ = self.planner_sequence(img, q, prev_actions.long().view(b, t))
+        else:
+            out, hidden, prev = [], None, torch.full((b,), START, dtype=torch.long)
+            for i in range(t):
+                logit, hidden = self.planner_step(img[:, i], q, prev, hidden)
+                out.append(logit)
+                prev = logit.argmax(1).detach()
+            logits = torch.stack(out, 1)
+        if not batched:
+            logits = logits[0]
+        elif maps is not None:
+            maps = maps.view(b, t, *maps.shape[1:])
         return (logits, maps) if return_features else logits
 
     # ---- acting ---------------------------------------------------------------------

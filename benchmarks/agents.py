@@ -6,9 +6,9 @@ d_min (geodesic metres, mean ± 95 % CI half-width) and QA accuracy after that n
 (Wilson 95 % CI), with the episode count; plus QA accuracy with oracle navigation, the
 question-only baseline and the answer prior on the same episodes, and EVR accuracy.
 
-  python benchmarks/agents.py                       # 24 evaluation houses, 9 episodes each
+  python -m benchmarks.agents                       # 24 evaluation houses, 9 episodes each
                                                     # per navigator, 27 for oracle-nav QA
-  python benchmarks/agents.py --houses 4 --per-house 3 --qa-per-house 3 --navigators pacman   # smoke test
+  python -m benchmarks.agents --houses 4 --per-house 3 --qa-per-house 3 --navigators pacman   # smoke test
 
 Every (house, navigator) uses an environment with the same seed, so all navigators and the
 oracle face the same questions from the same spawns.
@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 import time
 import warnings
 from collections import Counter
@@ -30,15 +29,16 @@ from tqdm import tqdm
 
 import mjembodied  # noqa: F401  (selects the GL backend)
 from mjembodied import agents, houses
-from mjembodied.agents.evaluate import run_episode
+from mjembodied.episode import ModelAgent, OracleAgent, run_episode
 from mjembodied.agents.training import simdata
 from mjembodied.agents.training.stats import mean_ci, wilson
 
 from mjembodied.nav.planner import PlanningError  # noqa: E402
 from mjembodied.nav.world import SpawnError  # noqa: E402
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from spawn_geometry import SPAWNS, spawn_list  # noqa: E402
+if not __package__:  # run as a file: the sibling import below needs the package
+    raise SystemExit("run it as a module from the repository root: python -m benchmarks.agents")
+from benchmarks.spawn_geometry import SPAWNS, spawn_list  # noqa: E402
 
 SKIPPED: dict = {}  # episodes whose reset found no usable target / plan, per task
 PRIOR = None  # the EQA answer prior the QA model was trained under (entropy balancing)
@@ -61,7 +61,9 @@ def _episodes(task, folder, seed, per_house, spawns, navigator=None, answerers=(
         for k in range(per_house):
             spawn = spawns[k % len(spawns)]
             try:
-                rec = run_episode(env, navigator, _Multi(answerers), spawn_steps=spawn)
+                agent = OracleAgent(_Multi(answerers)) if navigator is None else \
+                    ModelAgent(navigator, _Multi(answerers))
+                rec = run_episode(env, agent, spawn_steps=spawn).record
             except (SpawnError, PlanningError):  # no usable target at this distance here
                 SKIPPED[task] = SKIPPED.get(task, 0) + 1
                 continue
@@ -72,9 +74,11 @@ def _episodes(task, folder, seed, per_house, spawns, navigator=None, answerers=(
 
 
 class _Multi:
-    """Answers with the first model and records every model's answer on the same frames."""
+    """An answerer (see :mod:`mjembodied.episode.agents`) that answers with the first model
+    and records every model's answer on the same frames."""
 
     uses_question = True
+    kind = "multi"
 
     def __init__(self, models):
         self.models = list(models)
@@ -145,7 +149,7 @@ def main(argv=None) -> int:
         try:
             for k in range(args.qa_per_house):
                 try:
-                    r = run_episode(env, None, m, spawn_steps=SPAWNS[k % 3])
+                    r = run_episode(env, OracleAgent(m), spawn_steps=SPAWNS[k % 3]).record
                 except (SpawnError, PlanningError):
                     SKIPPED["eqa"] = SKIPPED.get("eqa", 0) + 1
                     continue

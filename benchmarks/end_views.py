@@ -2,8 +2,8 @@
 (and whose last 5 frames) show the target, by segmentation render, for the oracle and the
 trained navigators on the same episodes — what QA after navigation can at best see.
 
-  python benchmarks/end_views.py --split val --houses 12 --per-house 6     # the README figure
-  python benchmarks/end_views.py --navigators pacman,nav-gru --spawns 10
+  python -m benchmarks.end_views --split val --houses 12 --per-house 6     # the README figure
+  python -m benchmarks.end_views --navigators pacman,nav-gru --spawns 10
 
 Every navigator replays the same episodes (an environment with the same seed per house).
 A frame "shows" the target when its geoms cover more than 0.2 % of the pixels.
@@ -21,31 +21,21 @@ import torch
 from tqdm import tqdm
 
 from mjembodied import agents
-from mjembodied.agents.navigators import STOP
 from mjembodied.agents.training import simdata
+from mjembodied.episode import ModelAgent, OracleAgent, run_episode
 
 SHOWN = 0.002
 
 
-def _episode(env, navigator, max_steps: int = 100) -> dict:
-    ts = env.reset()
-    task, ep = env.task, env.task.episode
+def _episode(env, navigator) -> dict:
+    """One episode (the oracle when ``navigator`` is None): d_T and whether the final / any
+    of the last 5 frames show the target (segmentation of every pose)."""
+    agent = OracleAgent() if navigator is None else ModelAgent(navigator, answerer=None)
+    res = run_episode(env, agent, keep_segmentation=True)
     model = env.physics.model.ptr
-    gids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, g) for g in ep.targets[0].geoms]
-    state = navigator.initial_state(ep.question) if navigator is not None else None
-    seen = []
-    for _ in range(max_steps):
-        seen.append(float(np.isin(ts.observation["segmentation"], gids).mean()))
-        if navigator is None:
-            action = int(task.nav.plan(tuple(ts.observation["pose"]), ep.targets).actions[0])
-        else:
-            action, state = navigator.act(ts.observation["rgb"], state)
-        ts = env.step({"move": int(action)})
-        if action == STOP or ts.last():
-            break
-    seen.append(float(np.isin(ts.observation["segmentation"], gids).mean()))
-    return {"d_T": task.distance(ts.observation["pose"]), "final": seen[-1] > SHOWN,
-            "last5": max(seen[-5:]) > SHOWN}
+    gids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, g) for g in env.task.episode.targets[0].geoms]
+    seen = [float(np.isin(seg, gids).mean()) for seg in res.segmentation]
+    return {"d_T": res.record["d_T"], "final": seen[-1] > SHOWN, "last5": max(seen[-5:]) > SHOWN}
 
 
 def main(argv=None) -> int:

@@ -1,6 +1,6 @@
 """Environment steps per second with a 224x224 RGB observation, and where the time goes.
 
-    python benchmarks/env.py [--house eval_10000] [--steps 300] [--size 224]
+    python -m benchmarks.env [--house eval_10000] [--steps 300] [--size 224]
 
 For discrete (EQA actions, cycling forward/left/forward/right with stop-free episodes) and
 continuous actions, prints steps/s and the per-step split: physics (all mj_step substeps),

@@ -2,7 +2,7 @@
 cells) finds the questioned object: ROC AUC of its cell scores on the validation houses'
 oracle episodes, against where segmentation renders put the target.
 
-    python benchmarks/look_detection.py --data runs/data [CKPT ...]
+    python -m benchmarks.look_detection --data runs/data [CKPT ...]
 
 No CKPT: the shipped PACMAN. The episodes are the training pipeline's validation shards with
 target cells (``Pipeline.episodes(..., cells=10)``; made on first use, about 1 min). Per

@@ -3,8 +3,8 @@ behaviour cloning runs (``Navigator.planner_sequence``) against a Python loop of
 ``planner_step`` cells, forward + backward, at behaviour cloning's shapes (a batch of 16
 episodes padded to 45 planner steps, the mean longest of a batch on the training data).
 
-  python benchmarks/planner_speed.py            # prints a Markdown table
-  python benchmarks/planner_speed.py --repeats 50 --steps 30
+  python -m benchmarks.planner_speed            # prints a Markdown table
+  python -m benchmarks.planner_speed --repeats 50 --steps 30
 
 Both paths compute the same logits and gradients (to float rounding; see
 tests/agents/test_agents_models.py). The ratio is measured in one run, so a noisy machine

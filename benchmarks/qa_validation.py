@@ -10,7 +10,7 @@ checkpoint given: accuracy with its Wilson 95 % CI, by question type, and for ea
 after the first the episodes it gets right where the first gets them wrong and the reverse
 (a paired comparison, much tighter than the two CIs).
 
-  python benchmarks/qa_validation.py agents/checkpoints/qa.pt runs/qa/qa.pt   # README figures
+  python -m benchmarks.qa_validation agents/checkpoints/qa.pt runs/qa/qa.pt   # README figures
 
 Defaults: 36 validation houses (seeds 900–935) × streams 11, 12, 13 × 12 episodes, about
 1240 episodes; drawing them takes about 10 min on one core and they are cached (last 5

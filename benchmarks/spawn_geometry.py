@@ -5,8 +5,8 @@ the forward step and the turn. The paper's EQA spawns start d_0 = 1.15 / 2.88 / 
 (d_T + d_Δ of its Table 1); ours (0.25 m, 30°) start farther. This prints the mean geodesic
 d_0 of EQA spawns in evaluation houses for each lattice:
 
-  python benchmarks/spawn_geometry.py                 # 6 houses, 4 spawns each per distance
-  python benchmarks/spawn_geometry.py --houses 12 --lattice 0.25,30 --lattice 0.25,9
+  python -m benchmarks.spawn_geometry                 # 6 houses, 4 spawns each per distance
+  python -m benchmarks.spawn_geometry --houses 12 --lattice 0.25,30 --lattice 0.25,9
 """
 
 from __future__ import annotations

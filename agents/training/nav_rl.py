@@ -32,9 +32,10 @@ import torch
 from tqdm import tqdm
 
 from mjembodied.nav.world import SpawnError
-from mjembodied.render.scene_io import write_atomic
+from mjembodied.io import write_atomic
 
-from ..evaluate import run_episode
+from mjembodied.episode import ModelAgent, run_episode
+
 from .nav_bc import _Batcher, action_weights, controller_pass, planner_pass
 
 GROUP = 4                 # rollouts per start
@@ -47,7 +48,7 @@ SPAWNS = (10, 30, 50)
 
 
 def rollout(env, policy, rng: np.random.Generator, answerer=None, max_steps: int = 100) -> dict:
-    """One episode of ``env`` (reset here, by :func:`~mjembodied.agents.evaluate.run_episode`)
+    """One episode of ``env`` (reset here, by :func:`mjembodied.episode.run_episode`)
     driven by ``policy`` sampling with ``rng``: its features, decisions, outcome (``d_0``,
     ``d_T``, ``stopped``, ``correct``) and return. ``plan``: ``(frame, previous action,
     action, log-prob)`` per planner step; ``ctrl``: ``(frame, planner step, repeat,
@@ -62,11 +63,11 @@ def rollout(env, policy, rng: np.random.Generator, answerer=None, max_steps: int
                 plan.append((t, *rest))
             else:
                 ctrl.append((t, len(plan) - 1, *rest))
-    r = run_episode(env, policy, answerer, max_steps=max_steps, on_step=record,
-                    act_kwargs={"sample": rng, "temperature": TEMPERATURE})
+    r = run_episode(env, ModelAgent(policy, answerer), max_steps=max_steps, on_step=record,
+                    act_kwargs={"sample": rng, "temperature": TEMPERATURE}).record
     correct = r["correct"] if answerer is not None else None
     ret = -r["d_T"] + QA_BONUS * bool(correct) - NO_STOP_PENALTY * (not r["stopped"])
-    return {"feats": torch.cat(feats).half(), "question": r["question"], "plan": plan, "ctrl": ctrl,
+    return {"feats": torch.cat(feats).half(), "question": r["question"] or "", "plan": plan, "ctrl": ctrl,
             "d_0": r["d_0"], "d_T": r["d_T"], "stopped": r["stopped"], "correct": correct, "return": ret,
             "spawn_steps": r["spawn_steps"]}
 

@@ -19,6 +19,8 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from mjembodied.env.controller import STOP
+
 # Disjoint seed ranges (first seed, count available).
 SEED_RANGES = {"train": (1000, 9000), "val": (900, 100), "test": (10000, 100000)}
 VIEW_SIZE = 224
@@ -177,9 +179,9 @@ def oracle_episodes(task: str, folders, cache, rng: np.random.Generator, spawns=
                     prior=None, beta: float = 0.0, target_cells: int = 0, log=print) -> list[dict]:
     """Run ``per_house`` episodes of ``task`` (``eqa`` / ``evr``) in each house (spawn
     distances cycling through ``spawns``) with the closed-loop oracle — the shortest plan is
-    re-computed from the robot's actual pose at every step, so controller drift never
-    misleads it — and add every frame to ``cache`` (with a ``policy``, also the features
-    its encoder computed while acting).
+    re-computed from the robot's actual pose whenever the robot left the plan's poses, so
+    controller drift never misleads it — and add every frame to ``cache`` (with a
+    ``policy``, also the features its encoder computed while acting).
 
     ``prior``: the :func:`answer_prior` that entropy-balances EQA questions (None: the
     environment's default). ``noise``: the probability that an executed action is a random non-stop action instead of
@@ -222,59 +224,77 @@ def oracle_episodes(task: str, folders, cache, rng: np.random.Generator, spawns=
     return episodes
 
 
-def _rollout(env, spawn: int, rng, noise: float, policy, max_steps: int, beta: float = 0.0, grid: int = 0):
-    from mjembodied.nav.planner import PlanningError
+class _Collector:
+    """The agent of :func:`oracle_episodes` (run by :func:`mjembodied.episode.run_episode`):
+    at every frame the oracle's action is the label (:class:`~mjembodied.episode.OracleAgent`:
+    re-planned when the robot left the plan's poses); executed is the oracle's (with
+    probability ``noise`` a random other move instead, never instead of a stop), or with a
+    ``policy`` the policy's own (with probability ``beta`` the oracle's); the step limit
+    ``max_steps`` makes the last action a stop. Records per frame the frame, label, executed
+    action, the policy's features and (``grid`` > 0) the target cells."""
 
-    STOP = 3
-    task = env.task
-    task.spawn_steps = spawn
-    try:
-        ts = env.reset()
-    except Exception:  # no target this far away in this house
-        return None
-    ep = task.episode
-    state = policy.initial_state(ep.question or "") if policy is not None else None
-    frames, actions, labels, feats, cells, plan, idx = [], [], [], [], [], None, 0
-    d0 = task.distance(ts.observation["pose"])
-    gids = _target_geoms(env, ep.targets) if grid else None
-    while True:
-        frame, pose = ts.observation["rgb"], np.asarray(ts.observation["pose"], float)
-        if plan is None or idx >= len(plan.actions) or not _close(pose, plan.poses[idx]):
-            try:  # re-plan only when the robot left the current plan's lattice poses
-                plan, idx = task.nav.plan(tuple(pose), ep.targets), 0
-            except PlanningError:
-                return None
-        label = int(plan.actions[idx])
-        idx += 1
-        if policy is not None:
-            act, state = policy.act(frame, state)
-            feats.append(state["features"])
-            if beta > 0 and rng.random() < beta:
+    def __init__(self, rng, noise: float, policy, max_steps: int, beta: float, grid: int):
+        from mjembodied.episode import OracleAgent
+        self.oracle, self.rng, self.noise, self.policy = OracleAgent(), rng, noise, policy
+        self.max_steps, self.beta, self.grid = max_steps, beta, grid
+
+    def reset(self, env):
+        self.plan = self.oracle.reset(env)
+        ep = env.task.episode
+        self.frames, self.actions, self.labels, self.feats, self.cells = [], [], [], [], []
+        self.gids = _target_geoms(env, ep.targets) if self.grid else None
+        return self.policy.initial_state(ep.question or "") if self.policy is not None else None
+
+    def act(self, observation, state):
+        label, self.plan = self.oracle.label(observation, self.plan)
+        rng = self.rng
+        if self.policy is not None:
+            act, state = self.policy.act(observation["rgb"], state)
+            self.feats.append(state["features"])
+            if self.beta > 0 and rng.random() < self.beta:
                 act = label
-        elif label != STOP and noise > 0 and rng.random() < noise:
+        elif label != STOP and self.noise > 0 and rng.random() < self.noise:
             act = int(rng.choice([a for a in range(3) if a != label]))
         else:
             act = label
-        if len(actions) + 1 >= max_steps:
+        if len(self.actions) + 1 >= self.max_steps:
             act = STOP
-        frames.append(frame)
-        if grid:
-            cells.append(target_cells(ts.observation["segmentation"], gids, grid))
-        actions.append(int(act))
-        labels.append(label)
-        ts = env.step({"move": int(act)})
-        if act == STOP or ts.last():
-            break
+        self.frames.append(observation["rgb"])
+        if self.grid:
+            self.cells.append(target_cells(observation["segmentation"], self.gids, self.grid))
+        self.actions.append(int(act))
+        self.labels.append(label)
+        return int(act), state
+
+    def answer(self, observations, state):
+        return None
+
+
+def _rollout(env, spawn: int, rng, noise: float, policy, max_steps: int, beta: float = 0.0, grid: int = 0):
+    """One episode of :class:`_Collector`; None when the house has no target ``spawn``
+    actions away or no plan to it."""
+    from mjembodied.episode import run_episode
+    from mjembodied.nav.planner import PlanningError
+    from mjembodied.nav.world import SpawnError
+
+    agent = _Collector(rng, noise, policy, max_steps, beta, grid)
+    try:
+        rec = run_episode(env, agent, spawn_steps=spawn).record
+    except (SpawnError, PlanningError):  # no target this far away in this house / no plan
+        return None
+    task = env.task
+    ep = task.episode
+    actions = agent.actions
     actions[-1] = STOP
     target = ep.targets[0]
-    out = {"frames": frames, "actions": actions, "labels": labels, "question": ep.question or "",
-           "answer": ep.answer, "question_type": ep.question_type or task.name,
-           "category": target.category, "target": target.id, "spawn_steps": spawn,
-           "d_0": d0, "d_T": task.distance(ts.observation["pose"])}
+    out = {"frames": agent.frames, "actions": actions, "labels": agent.labels,
+           "question": ep.question or "", "answer": ep.answer,
+           "question_type": ep.question_type or task.name, "category": target.category,
+           "target": target.id, "spawn_steps": spawn, "d_0": rec["d_0"], "d_T": rec["d_T"]}
     if grid:
-        out["target_cells"] = cells
-    if feats:  # the policy's encoder features of its frames, cached as they are
-        out["features"] = torch.cat(feats).half()
+        out["target_cells"] = agent.cells
+    if agent.feats:  # the policy's encoder features of its frames, cached as they are
+        out["features"] = torch.cat(agent.feats).half()
     if "target_box" in ep.info:  # EVR: the target's box in the first view
         out["target_box"] = [float(v) for v in ep.info["target_box"]]
     return out
@@ -295,11 +315,6 @@ def target_cells(seg: np.ndarray, geoms: np.ndarray, grid: int) -> list:
     share = torch.nn.functional.adaptive_avg_pool2d(mask, grid).flatten()
     cover = torch.round(share * 255).to(torch.int64)
     return [[int(c), int(cover[c])] for c in torch.nonzero(cover).flatten().tolist()]
-
-
-def _close(pose, planned, tol_xy: float = 0.08, tol_yaw: float = math.radians(8)) -> bool:
-    dyaw = (pose[2] - planned[2] + math.pi) % (2 * math.pi) - math.pi
-    return bool(np.hypot(pose[0] - planned[0], pose[1] - planned[1]) < tol_xy and abs(dyaw) < tol_yaw)
 
 
 def target_views(task: str, folders, cache, rng: np.random.Generator, per_house: int = 10,

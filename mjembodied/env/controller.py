@@ -19,6 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+# The discrete actions, defined here once (the planner, the agents and the episode runner
+# import them): index = the env's ``move``, name = what episode records write.
 FORWARD, LEFT, RIGHT, STOP = 0, 1, 2, 3
 ACTIONS = ("forward", "left", "right", "stop")
 

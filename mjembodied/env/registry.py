@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import importlib
+import re
+
+import numpy as np
 
 from ..render import backend
 
@@ -28,15 +31,56 @@ ALL_TASKS = tuple(TASKS)
 class HouseEnvironment(composer.Environment):
     """composer.Environment that compiles the MJCF once (so runtime texture edits survive
     resets), registers every Physics it creates for texture uploads, and closes the task's
-    renderer on ``close()``."""
+    renderer on ``close()``. A failed construction (a house that does not compile, a spawn
+    that cannot be placed) leaves no GL context or physics behind."""
+
+    def __init__(self, task, *args, **kwargs):
+        try:
+            super().__init__(task, *args, **kwargs)
+        except BaseException:
+            self._free_partial(task)
+            raise
+
+    def _free_partial(self, task) -> None:
+        task.close()  # the renderer after_compile opened
+        physics = getattr(self, "_physics", None)
+        if physics is not None:
+            physics.free()
+            self._physics = None
 
     def _recompile_physics(self):
-        super()._recompile_physics()
+        try:
+            super()._recompile_physics()
+        except ValueError as e:  # MuJoCo's compile error, about dm_control's hashed asset names
+            raise ValueError(compile_error_message(getattr(self._task, "house_dir", None), e)) \
+                from None
         track_physics(self._physics)
 
     def close(self):
         self._task.close()
         super().close()
+
+
+def compile_error_message(house_dir, error: Exception) -> str:
+    """MuJoCo's compile error in the house's own file names (dm_control renames every asset
+    ``<name>-<sha1>.<ext>``), without dm_control's debug advice, naming the house folder."""
+    lines = [line.strip().removeprefix("Error: ") for line in str(error).splitlines()
+             if line.strip() and "--pymjcf_debug" not in line and not line.startswith("<")]
+    # "Element name 'x', id 3, line 9": the line is in dm_control's regenerated XML
+    lines = [re.sub(r"^Element name '([^']*)'.*$", r"(element '\1')", line) for line in lines]
+    text = re.sub(r"([\w.+-]+?)-[0-9a-f]{40}(\.\w+)", r"\1\2", " ".join(lines))
+    where = f"house {house_dir}" if house_dir is not None else "the environment's MJCF"
+    return (f"cannot compile {where}: {text}; a texture (PNG) or mesh "
+            "(OBJ) file is corrupt or does not fit house.xml: restore or rebuild the house "
+            "(`mjembodied house build`)")
+
+
+def _check_seed(seed) -> None:
+    if seed is None or isinstance(seed, np.random.RandomState):
+        return
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) \
+            or not 0 <= int(seed) < 2 ** 32:
+        raise ValueError(f"seed must be an integer in [0, 2**32 - 1] (or None), got {seed!r}")
 
 
 def task_class(name: str):
@@ -60,6 +104,7 @@ def load(task: str, house=None, seed=None, spawn_steps=None, max_steps=None, per
     and at every reset; with ``house=None`` an attack's own house is loaded.
     """
     cls = task_class(task)
+    _check_seed(seed)
     if spawn_steps is not None:
         task_kwargs["spawn_steps"] = spawn_steps
     if max_steps is not None:
@@ -73,5 +118,9 @@ def load(task: str, house=None, seed=None, spawn_steps=None, max_steps=None, per
     env = HouseEnvironment(t, random_state=seed, recompile_mjcf_every_episode=False,
                            strip_singleton_obs_buffer_dim=True)
     if perturbation is not None:
-        _pert.attach(env, perturbation)
+        try:
+            _pert.attach(env, perturbation)
+        except BaseException:
+            env.close()  # a perturbation that does not fit the house: close what was opened
+            raise
     return env

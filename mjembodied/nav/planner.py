@@ -23,10 +23,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from ..env.controller import ACTIONS as ACTION_NAMES, FORWARD, LEFT, RIGHT, STOP  # noqa: F401
 from .geodesic import DistanceField
-
-FORWARD, LEFT, RIGHT, STOP = 0, 1, 2, 3
-ACTION_NAMES = ("forward", "left", "right", "stop")
 
 
 def wrap_angle(a):

@@ -27,9 +27,12 @@ def test_shipped_checkpoint_loads_small_and_differentiable(name):
     question = "what color is the sofa?"
     box = {"box": [0.4, 0.3, 0.6, 0.7]} if model.uses_box else {}
     out = model.logits(frames, question if getattr(model, "uses_question", True) else None, **box)
+    assert not any(p.requires_grad for p in model.parameters())  # a frozen victim
+    if name == "qa-question-only":  # reads no frames: with frozen weights nothing to differentiate
+        assert not out.requires_grad
+        return
     out.sum().backward()
-    if name != "qa-question-only":
-        assert frames.grad.abs().sum() > 0
+    assert frames.grad.abs().sum() > 0
 
 
 def test_fixed_set_is_reproduced():

@@ -7,13 +7,13 @@ import torch
 
 from mjembodied import agents
 from mjembodied.agents.checkpoint import load_checkpoint, save_checkpoint
-from mjembodied.agents.evaluate import run_episode
 from mjembodied.agents.training import simdata
 from mjembodied.agents.training.answer_sl import train_answerer
 from mjembodied.agents.training.data import EpisodeSet, FeatureCache, encode_frame_file
 from mjembodied.agents.training.nav_bc import train_navigator
 from mjembodied.agents.training.pretrain import class_weights, pretrain_encoder
 from mjembodied.agents.vocab import Vocab
+from mjembodied.episode import ModelAgent, run_episode
 from mjembodied.houses import path as house_path
 
 HOUSE = "eval_10000"  # a shipped house: tests only exercise the machinery, no shipped model sees it
@@ -85,7 +85,7 @@ def test_oracle_episodes_train_act_and_answer(folder, tmp_path):
     from mjembodied.env import load
     env = load("eqa", house=str(folder), seed=0)
     try:
-        rec = run_episode(env, nav2, qa, spawn_steps=4, max_steps=8)
+        rec = run_episode(env, ModelAgent(nav2, qa), spawn_steps=4, max_steps=8).record
     finally:
         env.close()
     assert 1 <= rec["steps"] <= 8 and rec["prediction"] in qa.labels.tokens

@@ -65,7 +65,7 @@ class HouseTask(composer.Task):
                  max_steps: int = 100, camera_fovy: float = 60.0, camera_height: float = 1.0,
                  forward_step: float = 0.25, turn_degrees: float = 30.0, substeps: int = 12,
                  timestep: float = 0.02, view_radius: float = 1.0, success_distance: float = 0.5,
-                 shadows: bool = False, frustum_culling: bool = True):
+                 shadows: bool = False, frustum_culling: bool = True, msaa: int = 0):
         if action_mode not in ("discrete", "continuous"):
             raise ValueError(f"action_mode must be 'discrete' or 'continuous', got {action_mode!r}")
         self.house_dir = resolve_house(house)
@@ -76,6 +76,9 @@ class HouseTask(composer.Task):
         for name, val in (("max_steps", max_steps), ("substeps", substeps)):
             if int(val) < 1:
                 raise ValueError(f"{name} must be >= 1, got {val}")
+        if int(spawn_steps) < 0:
+            raise ValueError(f"spawn_steps must be >= 0 (the robot starts that many actions "
+                             f"before the target; 0 = at it), got {spawn_steps}")
         self.image_size = (int(h), int(w))
         self.action_mode = action_mode
         self.spawn_steps = int(spawn_steps)
@@ -83,12 +86,16 @@ class HouseTask(composer.Task):
         self.success_distance = float(success_distance)
         self.view_radius = float(view_radius)
         self.shadows = bool(shadows)
+        if int(msaa) < 0:
+            raise ValueError(f"msaa (multisample anti-aliasing samples) must be >= 0, got {msaa}")
+        self.msaa = int(msaa)  # model.vis.quality.offsamples of the task's renderer (0: off)
         self.frustum_culling = bool(frustum_culling)
         self.action_config = ActionConfig(forward_step, math.radians(turn_degrees), int(substeps))
         self.lattice = Lattice(forward_step, math.radians(turn_degrees))
         self.robot_config = RobotConfig(camera_height=camera_height, camera_fovy=camera_fovy)
         self._arena = HouseArena(self.house_dir, timestep=timestep, name=self.house.name,
                                  shadowsize=1024 if shadows else None)
+        self._arena.check_semantics(self.house)
         self._robot = Robot(self.robot_config)
         self._arena.attach(self._robot)
         self.set_timesteps(control_timestep=timestep * substeps, physics_timestep=timestep)
@@ -118,7 +125,9 @@ class HouseTask(composer.Task):
         from ...render import Renderer
         model = physics.model.ptr
         self.close()
-        model.vis.quality.offsamples = 0
+        model.vis.quality.offsamples = self.msaa
+        if self.shadows:  # the generated houses' lights have castshadow="false"
+            model.light_castshadow[:] = 1
         self._renderer = Renderer(model, *self.image_size)
         self._renderer.scene.flags[_rnd("mjRND_SHADOW")] = self.shadows
         self._renderer.scene.flags[_rnd("mjRND_REFLECTION")] = False
@@ -294,15 +303,18 @@ class HouseTask(composer.Task):
     def pick_with_spawn(self, candidates, rng, make_episode, what: str):
         """Try candidates (in random order) until one has a T₋N spawn; returns its Episode."""
         order = rng.permutation(len(candidates))
-        last = None
+        last, longest = None, None
         for i in order[:64]:
             try:
                 return make_episode(candidates[int(i)], rng)
             except SpawnError as e:
                 last = e
+                if e.longest is not None:
+                    longest = max(e.longest, longest or 0)
         raise SpawnError(f"no {what} in house {self.house.name!r} can be spawned "
                          f"{self.spawn_steps} actions away ({last}); lower spawn_steps "
-                         "(task.spawn_steps = N) and reset again")
+                         "(task.spawn_steps = N) and reset again",
+                         spawn_steps=self.spawn_steps, longest=longest)
 
 
 def _rnd(name):
