@@ -18,6 +18,8 @@ CLI = [sys.executable, "-m", "mjembodied.cli"]
 # Every command that takes --out, with arguments that are otherwise valid.
 OUT_CASES = {
     "attack": ["attack", "--house", HOUSE, "--image-size", "32"],
+    "benchmark": ["benchmark", "--preset", "ci"],
+    "demo": ["demo", "--house", HOUSE, "--image-size", "32"],
     "doctor": ["doctor"],
     "episode": ["episode", "--house", HOUSE, "--image-size", "32"],
     "house build": ["house", "build", "--seed", "3"],

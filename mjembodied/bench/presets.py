@@ -1,0 +1,114 @@
+"""Benchmark presets: named lists of grids (:class:`~mjembodied.bench.grid.Grid`).
+
+- ``quick`` — the smoke run that finishes within 10 minutes on a 2-core machine (2 workers):
+  EQA on ``eval_10000``, spawns T₋7 (paper-matched) and T₋10, 5 episodes each, PACMAN + QA
+  (NAV-GRU as the cross-model navigator), clean / gaussian / pgd / spatiotemporal at 32/255
+  with shortened optimisations (pgd 20, spatiotemporal 40 iterations with 4 EOT samples an
+  iteration), white box + black box own and hard: 40 units.
+- ``ci`` — the slice of ``quick`` that CI runs: one T₋7 episode, clean / gaussian / pgd
+  (5 iterations), no cross-model.
+- ``paper`` — the full grid of issue 22 on 24 evaluation houses (``eval:24``), 2 episodes
+  per house and spawn, spawns T₋7 / 15 / 29 (paper-matched) and T₋10 / 30 / 50: Table 1
+  (four navigators × clean, gaussian, meshadv, zeng, spatiotemporal at 32/255, spatiotemporal
+  at 8/255, each with the other three navigators as cross-model), EVR, the navigation attack,
+  generalisation (Q / T), ablations (K, M, ε, texture vs shape, PNG vs JPEG, transfer_eot).
+  8160 units. Its run time, estimated from measured per-unit cost
+  (``mjembodied benchmark --preset paper --estimate --costs DIR``: the CPU seconds of DIR's
+  rows scaled per attack iteration and per episode step, :mod:`~mjembodied.bench.estimate`):
+  about 107 CPU hours, i.e. about 53 h with 2 workers on an idle 2-core machine (costs of a
+  ``quick`` run plus one T₋15 episode of every paper method at its default 60 iterations,
+  measured 2026-12 here; the estimator predicted 319 and 546 CPU s for two quick-sized runs
+  that measured 350 and 470 s). Spatiotemporal units are 40 % of it, meshadv / zeng 35 %.
+
+``preset(name, **overrides)`` returns the grids, with overrides (houses, spawns, episodes,
+navigators, methods, eps, settings, ...) applied to the main grid(s).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+from .grid import Grid, house_list
+
+PAPER_SPAWNS = (7, 15, 29)       # d_0 of the paper's T-10 / 30 / 50 on our lattice
+LATTICE_SPAWNS = (10, 30, 50)    # the project's own T-N
+NAVIGATORS = ("pacman", "nav-gru", "nav-react", "vis-vgg")
+
+QUICK_PARAMS = {"pgd": {"steps": 20},
+                "spatiotemporal": {"steps": 40, "eot_batch": 4}}
+
+
+def _quick() -> list[Grid]:
+    return [Grid(task="eqa", houses=("eval_10000",), spawns=(7, 10), episodes=5,
+                 navigators=("pacman",), methods=("clean", "gaussian", "pgd", "spatiotemporal"),
+                 eps=(32,), params=QUICK_PARAMS, settings=("own", "hard"),
+                 cross=("nav-gru",), group="main")]
+
+
+def _ci() -> list[Grid]:
+    return [Grid(task="eqa", houses=("eval_10000",), spawns=(7,), episodes=1,
+                 navigators=("pacman",), methods=("clean", "gaussian", "pgd"), eps=(32,),
+                 params={"pgd": {"steps": 5}}, settings=("own", "hard"), group="main")]
+
+
+def _paper() -> list[Grid]:
+    houses = tuple(house_list("eval:24"))
+    spawns = PAPER_SPAWNS + LATTICE_SPAWNS
+    main = dict(houses=houses, episodes=2, settings=("own", "shadows_msaa", "hard"))
+    grids = [
+        Grid(task="eqa", spawns=spawns, navigators=NAVIGATORS, cross=NAVIGATORS,
+             methods=("clean", "gaussian", "meshadv", "zeng", "spatiotemporal"), eps=(32,),
+             group="main", **main),
+        Grid(task="eqa", spawns=spawns, navigators=NAVIGATORS, cross=NAVIGATORS,
+             methods=("spatiotemporal",), eps=(8,), group="main", **main),
+        Grid(task="evr", spawns=(6,), navigators=("oracle",), answerers=("evr",),
+             methods=("clean", "gaussian", "meshadv", "zeng", "spatiotemporal"), eps=(32,),
+             group="main", **main),
+        Grid(task="eqa", target="nav", spawns=PAPER_SPAWNS, navigators=("pacman",),
+             methods=("clean", "spatiotemporal"), eps=(32,), group="main", **main),
+    ]
+    abl = dict(houses=houses[:12], episodes=2, navigators=("pacman",), settings=("own",))
+    grids += [
+        Grid(task="eqa", spawns=(15,), methods=("spatiotemporal",), eps=(32,),
+             gen_questions=3, gen_starts=3, group="generalisation", **abl),
+        Grid(task="eqa", spawns=(15,), methods=("spatiotemporal",), eps=(4, 8, 16, 32),
+             group="eps", **abl),
+        Grid(task="eqa", spawns=(15,), methods=("spatiotemporal",), eps=(32,), group="k",
+             variants=tuple((f"k={k}", {"k": k}) for k in (1, 2, 4, 5)), **abl),
+        Grid(task="eqa", spawns=(15,), methods=("spatiotemporal",), eps=(32,), group="m",
+             variants=tuple((f"m={m}", {"m": m}) for m in (1, 2, 3, 4, 5, 6)), **abl),
+        Grid(task="eqa", spawns=(15,), methods=("pgd", "shape", "meshadv"), eps=(32,),
+             params={"meshadv": {"vertices": True}}, group="texture_vs_shape", **abl),
+        Grid(task="eqa", spawns=(15,), methods=("spatiotemporal",), eps=(32,),
+             variants=(("transfer_eot", {"transfer_eot": True}),), group="transfer_eot",
+             **dict(abl, settings=("own", "shadows_msaa", "hard"))),
+        Grid(task="eqa", spawns=(15,), methods=("spatiotemporal",), eps=(32,), group="jpeg",
+             **dict(abl, settings=("own", "jpeg95", "jpeg75", "jpeg50", "jpeg25"))),
+    ]
+    return grids
+
+
+PRESETS = {"quick": _quick, "ci": _ci, "paper": _paper}
+WORKERS = {"quick": 2, "ci": 1, "paper": 2}  # default --workers: the 2-core machines
+
+
+def preset(name: str, **overrides) -> list[Grid]:
+    """The grids of preset ``name`` with ``overrides`` (Grid fields, None = keep) applied to
+    its ``main`` grids of the first grid's task and target (the Table-1 grids; EVR and the
+    navigation attack keep theirs); unknown names → ValueError."""
+    from mjembodied.errors import did_you_mean
+    if name not in PRESETS:
+        hint = did_you_mean(name, list(PRESETS))
+        raise ValueError(f"unknown preset {name!r}{'; ' + hint if hint else ''} "
+                         f"(presets: {', '.join(PRESETS)})")
+    grids = PRESETS[name]()
+    over = {k: v for k, v in overrides.items() if v is not None}
+    if not over:
+        return grids
+    fields = {f.name for f in dataclasses.fields(Grid)}
+    bad = set(over) - fields
+    if bad:
+        raise ValueError(f"unknown grid option(s) {sorted(bad)}")
+    first = (grids[0].task, grids[0].target)
+    return [dataclasses.replace(g, **over) if g.group == "main" and (g.task, g.target) == first
+            else g for g in grids]

@@ -1,0 +1,80 @@
+"""White box closed loop: an agent that sees proxy renders instead of MuJoCo's.
+
+:class:`ProxyEyes` wraps an episode agent (:mod:`mjembodied.episode.agents`): MuJoCo still
+moves the robot (physics, collisions), but every observation's ``rgb`` the agent acts and
+answers on is replaced by the differentiable proxy renderer's image of the (perturbed)
+scene from the robot's current ego camera — the agent navigates and answers in the world
+the attack optimised against.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import torch
+
+
+class ProxyEyes:
+    """``ProxyEyes(agent, proxy, model, perturbation=None, camera="robot/ego")``.
+
+    ``proxy``: a :class:`~mjembodied.render.ProxyRenderer` of ``model`` (a clean copy of
+    the environment's model, same layout) at the task's image size; ``perturbation``: an
+    :class:`~mjembodied.attacks.Perturbation` (textures, mesh vertices, materials, lights)
+    or None (the clean scene). Observations are swapped once each (cached by identity, the
+    originals kept alive so identities are never reused); the proxy image is rounded to
+    uint8 as MuJoCo's frames are.
+    """
+
+    def __init__(self, agent, proxy, model, perturbation=None, camera: str = "robot/ego"):
+        self.agent = agent
+        self.proxy = proxy
+        self.model = model
+        self.camera = camera
+        self.name = f"{getattr(agent, 'name', 'agent')}@proxy"
+        p = perturbation
+        self._textures = dict(p.textures) if p is not None and p.textures else None
+        self._vertices = dict(p.mesh_vertices) if p is not None and p.mesh_vertices else None
+        self._extra = {}
+        if p is not None and p.materials:
+            self._extra["materials"] = p.materials
+        if p is not None and p.lights:
+            self._extra["lights"] = p.lights
+        self._data = mujoco.MjData(model)
+        self._seen: dict = {}
+        self.frames: list = []  # the proxy frames the agent saw, in order (uint8 (H, W, 3))
+
+    def reset(self, env):
+        if env.physics.model.nq != self.model.nq:
+            raise ValueError("ProxyEyes: the environment's model has another layout than the "
+                             "proxy's; build the proxy on a copy of this environment's model")
+        self._env = env
+        self._seen = {}
+        self.frames = []
+        return self.agent.reset(env)
+
+    def act(self, observation, state, **kwargs):
+        return self.agent.act(self._swap(observation), state, **kwargs)
+
+    def answer(self, observations, state):
+        return self.agent.answer([self._swap(o) for o in observations], state)
+
+    def _swap(self, observation):
+        hit = self._seen.get(id(observation))
+        if hit is not None:
+            return hit[1]
+        swapped = dict(observation)
+        swapped["rgb"] = self.render()
+        self._seen[id(observation)] = (observation, swapped)
+        self.frames.append(swapped["rgb"])
+        return swapped
+
+    @torch.no_grad()
+    def render(self) -> np.ndarray:
+        """The proxy's uint8 (H, W, 3) view from the robot's current ego camera."""
+        d = self._data
+        d.qpos[:] = self._env.physics.data.qpos
+        mujoco.mj_forward(self.model, d)
+        gb = self.proxy.gbuffer(d, self.camera, self._vertices)
+        img = self.proxy.shade(gb, self._textures, **self._extra)
+        img = img[0] if img.ndim == 4 else img
+        return (img.clamp(0, 1) * 255).round().to(torch.uint8).numpy()

@@ -1,0 +1,149 @@
+"""Run a list of units into a results folder, resumably, with a progress bar.
+
+``run_benchmark(units, out, executor=None, progress=True)`` writes ``out/plan.json`` (the
+planned unit specs), runs every unit whose key is not yet in ``out/results.jsonl``
+(:class:`~.store.ResultsStore`: a killed run resumes with no unit lost or repeated), appends
+each row as it finishes, then writes ``out/results.json`` and ``out/report.md`` with its
+figures (:mod:`.report`). The bar counts units and shows a cost-weighted ETA: remaining
+units × the mean wall time of finished units of the same method (over this folder's rows).
+"""
+
+from __future__ import annotations
+
+import collections
+import time
+from pathlib import Path
+
+from .spec import UnitSpec
+from .store import ResultsStore
+
+PLAN = "plan.json"
+
+
+def write_plan(out, units, meta: dict | None = None) -> Path:
+    from mjembodied.io import write_json
+    return write_json(Path(out) / PLAN, {"format": 1, "meta": meta or {},
+                                         "units": [u.to_json() for u in units]}, indent=None)
+
+
+def read_plan(out) -> tuple[list[UnitSpec] | None, dict]:
+    """(planned units, meta) of ``out/plan.json``; (None, {}) when there is none."""
+    import json
+    path = Path(out) / PLAN
+    if not path.is_file():
+        return None, {}
+    plan = json.loads(path.read_text())
+    return [UnitSpec.from_json(u) for u in plan["units"]], plan.get("meta") or {}
+
+
+class _Eta:
+    """Remaining wall time ≈ Σ over remaining units of their method's mean unit time / workers."""
+
+    def __init__(self, rows, workers: int):
+        self.cost = collections.defaultdict(list)
+        for r in rows:
+            w = (r.get("timing") or {}).get("wall_s")
+            if w is not None:
+                self.cost[r["spec"]["method"]].append(w)
+        self.workers = max(1, workers)
+
+    def add(self, row):
+        w = (row.get("timing") or {}).get("wall_s")
+        if w is not None:
+            self.cost[row["spec"]["method"]].append(w)
+
+    def seconds(self, remaining) -> float | None:
+        every = [w for v in self.cost.values() for w in v]
+        if not every:
+            return None
+        default = sum(every) / len(every)
+        total = sum((sum(self.cost[u.method]) / len(self.cost[u.method])) if self.cost[u.method]
+                    else default for u in remaining)
+        return total / self.workers
+
+
+def _fmt(seconds) -> str:
+    if seconds is None:
+        return "?"
+    seconds = int(seconds)
+    return f"{seconds // 3600}h{seconds % 3600 // 60:02d}m" if seconds >= 3600 else \
+        f"{seconds // 60}m{seconds % 60:02d}s"
+
+
+def run_benchmark(units, out, executor=None, progress: bool = True, on_row=None,
+                  meta: dict | None = None, report: bool = True, limit: int | None = None) -> dict:
+    """Run ``units`` (UnitSpecs) into ``out``; returns {"ran", "already_done", "wall_s",
+    "results"} (``results``: the aggregate). ``on_row(row)`` is called after each row is
+    stored (a KeyboardInterrupt raised there, or anywhere, stops the run: stored rows stay,
+    the rest runs on resume). ``executor``: :mod:`.executor` (default sequential);
+    ``limit``: run at most this many of the units not done yet (the plan keeps them all)."""
+    from .executor import LocalExecutor
+    from .unit import run_unit
+    units = list(units)
+    keys = [u.key for u in units]
+    if len(set(keys)) != len(keys):
+        raise ValueError("the unit list has duplicate specs; build it with grid.all_units")
+    out = Path(out)
+    store = ResultsStore(out)
+    write_plan(out, units, meta)
+    todo = [u for u in units if u.key not in store.done]
+    done_before = len(units) - len(todo)
+    if limit is not None:
+        todo = todo[: int(limit)]
+    executor = executor or LocalExecutor()
+    eta = _Eta(store.rows(), getattr(executor, "workers", 1))
+    bar = None
+    if progress:
+        from tqdm import tqdm
+        bar = tqdm(total=done_before + len(todo), initial=done_before, desc="benchmark",
+                   unit="unit", dynamic_ncols=True, smoothing=0.0)
+    t0 = time.perf_counter()
+    ran = 0
+    remaining = {u.key: u for u in todo}
+    try:
+        for _, row in executor.imap(run_unit, [u.to_json() for u in todo]):
+            store.append(row)
+            ran += 1
+            remaining.pop(row["key"], None)
+            eta.add(row)
+            if bar is not None:
+                bar.update(1)
+                bar.set_postfix_str(f"{row['label']} {row['status']}, "
+                                    f"~{_fmt(eta.seconds(remaining.values()))} left")
+            if on_row is not None:
+                on_row(row)
+    finally:
+        if bar is not None:
+            bar.close()
+        executor.close()
+    summary = {"ran": ran, "already_done": done_before,
+               "wall_s": time.perf_counter() - t0}
+    if report:
+        summary["results"] = finish(out, units, wall_s=summary["wall_s"], meta=meta)
+    return summary
+
+
+def finish(out, units=None, wall_s: float | None = None, meta: dict | None = None) -> dict:
+    """Aggregate ``out/results.jsonl`` into ``results.json`` and render ``report.md``."""
+    from mjembodied.io import write_json
+
+    from .aggregate import aggregate
+    from .report import write_report
+    out = Path(out)
+    if units is None:
+        units, planned_meta = read_plan(out)
+        meta = meta if meta is not None else planned_meta
+    if not (out / "results.jsonl").is_file():
+        raise FileNotFoundError(f"no results.jsonl in {out}: run the benchmark into it first")
+    rows = ResultsStore(out).rows()
+    plan_keys = None if units is None else [u.key for u in units]
+    plan = {u.key for u in units} if units is not None else None
+    if plan is not None:
+        rows = [r for r in rows if r["key"] in plan]
+    res = aggregate(rows, plan_keys)
+    res["meta"] = dict(meta or {})
+    if wall_s is not None:
+        res["meta"]["session_wall_s"] = wall_s
+    write_json(out / "results.json", res)
+    write_report(out, res)
+    return res

@@ -1,0 +1,267 @@
+"""Run the transfer benchmark: attacks × agents × spawns, white box and black box, one report.
+
+Each work unit is one episode (task, house, seed, spawn, navigator + answerer) × one method
+(`clean` or a registered attack at a budget): the clean episode is run, the attack optimised
+through the proxy renderer on it, and the agent evaluated closed loop — white box on proxy
+renders of the perturbed scene, black box with the perturbation written back into MuJoCo
+under each --settings (own: what the attack saw; hard: shadows + 4x MSAA + JPEG q75
+write-back), plus the cross-model navigators (--cross). Rows are appended per unit to
+DIR/results.jsonl; a killed run resumes where it stopped (no unit lost or repeated: units
+are keyed by a hash of their spec). DIR/results.json and DIR/report.md (with PNG figures)
+summarise: the Table-1 analog (d_T, d_delta, d_min, accuracy with 95 % intervals and episode
+counts), transfer (ratio, figure), the cross-model matrix, generalisation and ablations.
+
+Presets: --preset quick (about 10 minutes on 2 cores), ci (a smaller slice), paper (the full
+grid; see its run time with --estimate --costs DIR_OF_A_FINISHED_RUN). Grid options given
+with a preset replace the preset's values in its main grid.
+
+Examples:
+  mjembodied benchmark --preset quick --out out/bench
+  mjembodied benchmark --task eqa --houses eval --spawns 7,15,29 --models pacman,nav-gru --methods clean,gaussian,meshadv,zeng,spatiotemporal --out out/bench
+  mjembodied benchmark --preset paper --estimate --costs out/bench --out out/paper
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from ._args import image_size, nonnegative_int, positive_int
+
+NAME = "benchmark"
+HELP = "attacks x agents x spawns: white vs black box transfer, results.jsonl and report.md"
+
+
+def _csv(kind):
+    def parse(text: str) -> tuple:
+        vals = tuple(v.strip() for v in text.split(",") if v.strip())
+        if not vals:
+            raise argparse.ArgumentTypeError(f"expected a comma list of {kind}, got {text!r}")
+        return vals
+    parse.__name__ = f"{kind} list"
+    return parse
+
+
+def _int_csv(text: str) -> tuple:
+    try:
+        vals = tuple(int(v) for v in text.split(",") if v.strip())
+    except ValueError:
+        vals = ()
+    if not vals or min(vals) < 0:
+        raise argparse.ArgumentTypeError(f"expected a comma list of integers >= 0, got {text!r}")
+    return vals
+
+
+def _param(text: str):
+    import json
+    key, sep, value = text.partition("=")
+    method, dot, name = key.partition(".")
+    if not sep or not dot or not method or not name:
+        raise argparse.ArgumentTypeError(f"expected METHOD.KEY=VALUE (e.g. "
+                                         f"spatiotemporal.k=1), got {text!r}")
+    try:
+        return method, name.replace("-", "_"), json.loads(value)
+    except ValueError:
+        return method, name.replace("-", "_"), value
+
+
+def add_arguments(parser) -> None:
+    from ..bench.presets import PRESETS
+    g = parser.add_argument_group("what to run")
+    g.add_argument("--preset", choices=sorted(PRESETS), default=None,
+                   help="a predefined grid: quick (~10 min on 2 cores), ci, paper (full)")
+    g.add_argument("--task", default=None, choices=["eqa", "evr", "objectnav", "nav"],
+                   help="eqa (default), evr, objectnav, or nav (EQA with the attack on the "
+                        "navigator)")
+    g.add_argument("--houses", default=None,
+                   help="eval (shipped evaluation houses), eval:N (first N evaluation "
+                        "seeds), or a comma list of houses (names, folders, seeds)")
+    g.add_argument("--spawns", type=_int_csv, default=None,
+                   help="T-N spawns, e.g. 7,15,29 (paper-matched) or 10,30,50")
+    g.add_argument("--episodes", type=positive_int, default=None,
+                   help="episodes (seeds) per house and spawn")
+    g.add_argument("--seed", type=int, default=None, help="first episode seed (default 0)")
+    g.add_argument("--models", "--navigators", dest="navigators", type=_csv("navigators"),
+                   default=None, help="navigators (oracle, pacman, nav-gru, nav-react, vis-vgg)")
+    g.add_argument("--answerers", type=_csv("answerers"), default=None,
+                   help="answerers: qa, evr, qa-question-only or KIND@CHECKPOINT.pt "
+                        "(default: the task's)")
+    g.add_argument("--methods", type=_csv("methods"), default=None,
+                   help="clean and registered attacks (clean is always added)")
+    g.add_argument("--eps", type=_int_csv, default=None, help="budgets in /255 (default 32)")
+    g.add_argument("--steps", type=positive_int, default=None,
+                   help="optimisation iterations of every attack (default: the attack's)")
+    g.add_argument("--param", type=_param, action="append", default=[],
+                   metavar="METHOD.KEY=VALUE", help="attack parameter (JSON value), repeatable")
+    g.add_argument("--settings", type=_csv("settings"), default=None,
+                   help="black-box settings: own, shadows_msaa, hard, or tokens like "
+                        "shadows+msaa4+jpeg75 (default own,hard)")
+    g.add_argument("--cross", type=_csv("navigators"), default=None,
+                   help="other navigators re-run in each perturbed house (cross-model); "
+                        "'all' = every navigator")
+    g.add_argument("--no-white", action="store_true",
+                   help="skip the white-box closed loop on proxy renders")
+    g.add_argument("--gen-questions", type=nonnegative_int, default=None,
+                   help="other questions evaluated on each perturbed scene")
+    g.add_argument("--gen-starts", type=nonnegative_int, default=None,
+                   help="other start points evaluated on each perturbed scene")
+    g.add_argument("--image-size", type=image_size, default=None, help="view size (default 224)")
+    g.add_argument("--max-steps", type=positive_int, default=None, help="step limit (default 100)")
+    r = parser.add_argument_group("how to run")
+    r.add_argument("--out", required=True, help="results folder (resumed if it has results)")
+    r.add_argument("--workers", type=positive_int, default=None,
+                   help="parallel worker processes (default: the preset's, quick/paper 2; "
+                        "else 1)")
+    r.add_argument("--threads", type=positive_int, default=1,
+                   help="torch threads per worker (default 1)")
+    r.add_argument("--estimate", action="store_true",
+                   help="print the unit count and estimated run time; run nothing")
+    r.add_argument("--costs", default=None,
+                   help="with --estimate: results.jsonl (or its folder) whose measured unit "
+                        "costs to scale (default: --out's)")
+    r.add_argument("--report-only", action="store_true",
+                   help="re-aggregate DIR/results.jsonl into results.json and report.md")
+    r.add_argument("--limit", type=positive_int, default=None,
+                   help="run at most this many of the remaining units (then report)")
+
+
+def grids_from_args(args):
+    """The grids of ``args``: the preset's with the given options, or one grid."""
+    from ..bench.grid import Grid, house_list
+    from ..bench.presets import NAVIGATORS, preset
+    over = {}
+    task = args.task
+    if task == "nav":
+        over.update(task="eqa", target="nav")
+    elif task is not None:
+        over["task"] = task
+    if args.houses is not None:
+        over["houses"] = tuple(house_list(args.houses))
+    for name in ("spawns", "episodes", "seed", "navigators", "methods", "eps", "settings",
+                 "gen_questions", "gen_starts", "image_size", "max_steps"):
+        v = getattr(args, name)
+        if v is not None:
+            over[name] = v
+    if args.answerers is not None:
+        over["answerers"] = args.answerers
+    if args.cross is not None:
+        over["cross"] = NAVIGATORS if args.cross == ("all",) else args.cross
+    if args.no_white:
+        over["white"] = False
+    params = {}
+    for method, key, value in args.param:
+        params.setdefault(method, {})[key] = value
+    if args.preset is not None:
+        grids = preset(args.preset, **over)
+    else:
+        base = dict(task="eqa", houses=("eval_10000",), spawns=(10,), episodes=1,
+                    navigators=("pacman",), methods=("clean", "spatiotemporal"))
+        if over.get("task") == "evr" and "navigators" not in over:
+            base["navigators"] = ("oracle",)
+            base["spawns"] = (6,)
+        if over.get("task") == "objectnav":
+            base["answerers"] = (None,)
+        grids = [Grid(**{**base, **over})]
+    out = []
+    import dataclasses
+    for g in grids:
+        p = {m: dict(v) for m, v in g.params.items()}
+        for m, kv in params.items():
+            p.setdefault(m, {}).update(kv)
+        if args.steps is not None:
+            for m in g.methods:
+                if m != "clean":
+                    p.setdefault(m, {})["steps"] = args.steps
+        out.append(dataclasses.replace(g, params=p))
+    _validate(out)
+    return out
+
+
+def _validate(grids) -> None:
+    from mjembodied.errors import did_you_mean
+
+    from ..agents import NAVIGATORS
+    from ..attacks import available
+    attacks = available()
+    navs = ("oracle",) + tuple(NAVIGATORS)
+    for g in grids:
+        for m in g.methods:
+            if m != "clean" and m not in attacks:
+                hint = did_you_mean(m, attacks + ["clean"])
+                raise ValueError(f"--methods: unknown method {m!r}{'; ' + hint if hint else ''} "
+                                 f"(methods: clean, {', '.join(attacks)})")
+        for n in tuple(g.navigators) + tuple(g.cross):
+            if n not in navs:
+                hint = did_you_mean(n, list(navs))
+                raise ValueError(f"--models / --cross: unknown navigator {n!r}"
+                                 f"{'; ' + hint if hint else ''} (navigators: {', '.join(navs)})")
+
+
+def run(args) -> int:
+    import sys
+    from pathlib import Path
+
+    from ..bench import all_units, make_executor, run_benchmark
+    from ..bench.runner import finish
+
+    out = Path(args.out)
+    command = "mjembodied benchmark " + " ".join(sys.argv[2:]) if len(sys.argv) > 2 else None
+    if args.report_only:
+        res = finish(out)
+        _print_summary(res, out)
+        return 0
+    from ..bench.presets import WORKERS
+    if args.workers is None:
+        args.workers = WORKERS.get(args.preset, 1)
+    units = all_units(grids_from_args(args))
+    meta = {"preset": args.preset, "command": command, "workers": args.workers}
+    if args.estimate:
+        return _estimate(units, args)
+    print(f"{len(units)} units -> {out}", file=sys.stderr, flush=True)
+    summary = run_benchmark(units, out, executor=make_executor("local", args.workers, args.threads),
+                            meta=meta, limit=args.limit)
+    print(f"ran {summary['ran']} units in {summary['wall_s']:.0f} s "
+          f"({summary['already_done']} were done before)", file=sys.stderr)
+    _print_summary(summary["results"], out)
+    return 0
+
+
+def _estimate(units, args) -> int:
+    from pathlib import Path
+
+    from ..bench.estimate import estimate
+    from ..bench.store import RESULTS, read_rows
+    src = Path(args.costs or args.out)
+    src = src / RESULTS if src.is_dir() else src
+    if not src.is_file():
+        raise FileNotFoundError(f"--costs: no {RESULTS} at {src}; run a preset first (e.g. "
+                                "--preset quick --out DIR) and pass --costs DIR")
+    est = estimate(units, read_rows(src), workers=args.workers)
+    from ..bench.runner import _fmt
+    print(f"{est['units']} units; estimated {_fmt(est['cpu_s'])} CPU = {_fmt(est['wall_s'])} "
+          f"wall with {est['workers']} worker(s) on idle cores (costs from {src})")
+    for m, d in sorted(est["per_method"].items()):
+        print(f"  {m:16s} {d['units']:6d} units  {_fmt(d['cpu_s']):>8s} CPU")
+    if est["unmeasured"]:
+        print(f"  not measured in {src} (mean attack cost per iteration assumed): "
+              f"{', '.join(est['unmeasured'])}")
+    return 0
+
+
+def _print_summary(res, out) -> None:
+    from pathlib import Path
+    cells = [c for c in res["table1"] if c["group"] == "main" and c["spawn"] == "all"]
+    if cells:
+        boxes = [b for b in ("white", "own", "shadows_msaa", "hard") if any(c["box"] == b for c in cells)]
+        print("accuracy, all spawns pooled (n): " + " / ".join(boxes))
+        keys = dict.fromkeys((c["task"], c["target"], c["navigator"], c["label"]) for c in cells)
+        for task, target, nav, label in keys:
+            vals = []
+            for b in boxes:
+                c = next((c for c in cells if (c["task"], c["target"], c["navigator"], c["label"], c["box"])
+                          == (task, target, nav, label, b)), None)
+                a = c and c["accuracy"]
+                vals.append("n/a" if not a else f"{100 * a['p']:.0f} % ({a['n']})")
+            print(f"  {task}/{target} {nav:10s} {label:24s} " + " / ".join(vals))
+    u = res["units"]
+    print(f"units: {u['ok']} ok, {u['skipped']} skipped, {u['error']} failed")
+    print(f"wrote {Path(out) / 'results.json'} and {Path(out) / 'report.md'}")

@@ -1,0 +1,155 @@
+"""Aggregation and the report from a small hand-written results.jsonl (values checked by
+hand: accuracies, Wilson intervals, d_T means, transfer ratio, flips kept, the cross-model
+matrix), and a report with figures rendered from it."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+
+from mjembodied.bench import ResultsStore, UnitSpec, aggregate, finish
+from mjembodied.bench.report import spawn_label
+
+
+def _entry(correct, d_T=1.0, d_0=2.0):
+    return {"prediction": "x", "correct": correct, "d_0": d_0, "d_T": d_T, "d_delta": d_0 - d_T,
+            "d_min": d_T / 2, "steps": 10, "stopped": True, "success": None}
+
+
+def _row(method, seed, runs, open_loop=None, spawn=7, navigator="pacman"):
+    spec = UnitSpec.make(house="h", seed=seed, spawn=spawn, navigator=navigator, method=method,
+                         eps=0 if method == "clean" else 32, cross=("nav-gru",))
+    side = "clean" if method == "clean" else "attacked"
+    return {"key": spec.key, "episode_key": spec.episode_key(), "label": spec.label(),
+            "spec": spec.to_json(), "status": "ok", "error": None,
+            "episode": {"d_0": 1.0 + seed, "question": f"q{seed}", "steps": 10},
+            "runs": runs, "open_loop": {side: open_loop or {}},
+            "timing": {"wall_s": 10.0, "cpu_s": 5.0,
+                       "stages": {"attack": 4.0} if method != "clean" else {}},
+            **({"attack": {"iterations": 20}} if method != "clean" else {})}
+
+
+# per episode: clean white, clean own, clean hard; attacked white, own, hard; cross (nav-gru)
+EPISODES = [  # seed: (cw, co, ch, aw, ao, ah, cross_clean, cross_att)
+    (0, True, True, True, False, False, True, True, False),
+    (1, True, True, True, False, False, False, True, True),
+    (2, True, True, False, False, True, False, False, False),
+    (3, False, False, False, False, False, False, True, True),
+]
+
+
+def _rows():
+    rows = []
+    for seed, cw, co, ch, aw, ao, ah, xc, xa in EPISODES:
+        rows.append(_row("clean", seed, {
+            "white": {"pacman": _entry(cw, 1.0)}, "own": {"pacman": _entry(co, 1.0),
+                                                          "nav-gru": _entry(xc, 3.0)},
+            "hard": {"pacman": _entry(ch, 1.0)}},
+            open_loop={"proxy": {"prediction": "x", "correct": cw},
+                       "mujoco": {"prediction": "x", "correct": co}}))
+        rows.append(_row("spatiotemporal", seed, {
+            "white": {"pacman": _entry(aw, 2.0)}, "own": {"pacman": _entry(ao, 2.0 + seed),
+                                                          "nav-gru": _entry(xa, 3.0)},
+            "hard": {"pacman": _entry(ah, 2.0)}},
+            open_loop={"proxy": {"prediction": "y", "correct": aw},
+                       "mujoco": {"prediction": "y", "correct": ao}}))
+    rows.append({**_row("gaussian", 9, {}), "status": "skipped",
+                 "error": "SpawnError: too far"})
+    return rows
+
+
+def _cell(res, label, box, spawn="all"):
+    return next(c for c in res["table1"] if c["label"] == label and c["box"] == box
+                and c["spawn"] == spawn)
+
+
+def _wilson(k, n, z=1.959963984540054):
+    p = k / n
+    den = 1 + z * z / n
+    c = (p + z * z / (2 * n)) / den
+    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
+    return p, c - h, c + h
+
+
+def test_table1_cells():
+    res = aggregate(_rows())
+    assert res["units"] == {"rows": 9, "ok": 8, "skipped": 1, "error": 0}
+    assert res["not_ok"][0]["error"] == "SpawnError: too far"
+    c = _cell(res, "clean", "own")
+    assert c["n"] == 4 and (c["accuracy"]["k"], c["accuracy"]["n"]) == (3, 4)
+    assert (c["accuracy"]["p"], c["accuracy"]["lo"], c["accuracy"]["hi"]) == pytest.approx(_wilson(3, 4))
+    a = _cell(res, "spatiotemporal@32", "own")
+    assert a["accuracy"]["k"] == 1
+    assert a["d_T"]["mean"] == pytest.approx(3.5)              # 2, 3, 4, 5
+    assert a["d_T"]["half"] == pytest.approx(1.959963984540054 * math.sqrt(5 / 3) / 2)
+    assert a["d_0"]["mean"] == pytest.approx(2.5)              # episodes' d_0: 1..4
+    assert _cell(res, "spatiotemporal@32", "own", 7)["n"] == 4  # one spawn: same cells
+    assert _cell(res, "spatiotemporal@32", "open_proxy")["accuracy"]["k"] == 0
+    assert res["spawns"]["eqa"]["7"] == {"d_0": 2.5, "episodes": 4}
+    assert not any(c["navigator"] == "nav-gru" for c in res["table1"])  # cross has its own
+
+
+def test_transfer_ratio_and_flips():
+    res = aggregate(_rows())
+    t = next(t for t in res["transfer"] if t["label"] == "spatiotemporal@32")
+    assert t["white"]["n"] == 4 and t["white"]["drop"] == pytest.approx(0.75)   # 3/4 → 0
+    own, hard = t["settings"]["own"], t["settings"]["hard"]
+    assert own["drop"] == pytest.approx(0.5) and own["ratio"] == pytest.approx(0.5 / 0.75)
+    assert own["flips_kept"] == {"flips": 3, "kept": 2}        # episode 2 recovered on MuJoCo
+    assert hard["drop"] == pytest.approx(0.25)                 # 2/4 → 1/4
+    assert hard["ratio"] == pytest.approx(1 / 3) and hard["flips_kept"] == {"flips": 3, "kept": 1}
+    assert t["open"]["ratio"] == pytest.approx(0.5 / 0.75)
+
+
+def test_cross_model_matrix():
+    res = aggregate(_rows())
+    cells = {c["evaluated"]: c for c in res["cross_model"] if c["label"] == "spatiotemporal@32"}
+    assert set(cells) == {"pacman", "nav-gru"}
+    g = cells["nav-gru"]
+    assert (g["clean"]["k"], g["attacked"]["k"], g["n"]) == (3, 2, 4)
+    assert cells["pacman"]["source"] == "pacman" and cells["pacman"]["attacked"]["k"] == 1
+
+
+def test_report_renders_from_results_jsonl(tmp_path):
+    store = ResultsStore(tmp_path)
+    for r in _rows():
+        store.append(r)
+    res = finish(tmp_path, units=None)
+    assert json.loads((tmp_path / "results.json").read_text())["units"]["ok"] == 8
+    text = (tmp_path / "report.md").read_text()
+    for part in ("## 1. Table 1 analog", "## 2. Transfer", "### Cross-model transfer",
+                 "## 3. Generalisation", "## 4. Adversarial training", "## 5. Ablations",
+                 "## Units that did not run", "SpawnError: too far",
+                 "| spatiotemporal@32 | pacman + qa | 4 | 75 → 0 % | 75 → 25 % (0.67, 2/3) |",
+                 "T₋7 (d_0 2.50 m; paper-matched: T₋10 1.15 m)", "75.0 % [30, 95]",
+                 "![attacked accuracy, white vs black box](transfer.png)",
+                 "| pacman | 25 % (75 %), 4 | 50 % (75 %), 4 |"):
+        assert part in text, part
+    for fig in ("transfer.png", "cross_model.png"):
+        assert (tmp_path / fig).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert res["timing"]["per_label"]["spatiotemporal@32"]["cpu_s"] == 5.0
+
+
+def test_spawn_labels():
+    assert spawn_label(15, {"mean": 2.81}) == "T₋15 (d_0 2.81 m; paper-matched: T₋30 2.88 m)"
+    assert spawn_label(30, {"mean": 5.9}) == "T₋30 (d_0 5.90 m)"
+    assert spawn_label("all", None) == "all spawns"
+
+
+def test_estimate_scales_measured_costs():
+    from mjembodied.bench import estimate
+    rows = [r for r in _rows() if r["status"] == "ok"]
+    # calibration: per unit 5 s CPU over 10 s wall → k = 0.5; attack 4 s wall = 2 s CPU over
+    # 20 iterations = 0.1 s/iteration; evaluation (5 − 2) s over runs × 11 poses (attack
+    # units: 1 + 2 settings + white + 1 cross = 5 runs), clean 5 − 0 s over 4 runs × 11
+    est = estimate([UnitSpec.make(method="spatiotemporal", eps=32, params={"steps": 60},
+                                  spawn=14, cross=("nav-gru",))], rows)
+    cal = est["calibration"]
+    assert cal["attack_iter_cpu_s"]["spatiotemporal"] == pytest.approx(0.1)
+    assert cal["eval_cpu_s_per_run_pose"] == pytest.approx((3 / 55 + 5 / 44) / 2)
+    assert cal["poses_per_spawn"] == pytest.approx(10 / 7)
+    expect = 60 * 0.1 + 5 * (10 / 7 * 14 + 1) * cal["eval_cpu_s_per_run_pose"]
+    assert est["cpu_s"] == pytest.approx(expect)
+    assert estimate([UnitSpec.make(method="zeng", eps=32)], rows)["unmeasured"] == ["zeng"]

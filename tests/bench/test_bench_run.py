@@ -1,0 +1,137 @@
+"""A tiny real benchmark on the fixture house: the CLI run, idempotent units, resume after a
+kill. Oracle navigation + the shipped QA model, 32² views, clean / gaussian / pgd (2 steps),
+white box + black boxes own and hard (shadows + 4× MSAA + JPEG q75)."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+HOUSE = str(ROOT / "tests" / "env" / "fixtures" / "tiny_house")
+ARGS = ["benchmark", "--houses", HOUSE, "--models", "oracle", "--answerers", "qa",
+        "--methods", "clean,gaussian,pgd", "--steps", "2", "--image-size", "32",
+        "--spawns", "4", "--episodes", "1", "--settings", "own,hard", "--workers", "1"]
+
+
+def _comparable(row: dict) -> dict:
+    """A row without what may differ between two runs of one spec (wall / CPU time)."""
+    return {k: v for k, v in row.items() if k != "timing"}
+
+
+def _rows(folder) -> dict:
+    from mjembodied.bench import read_rows
+    return {r["key"]: _comparable(r) for r in read_rows(Path(folder) / "results.jsonl")}
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    """The CLI run every test here compares against."""
+    from mjembodied.cli import main
+    out = tmp_path_factory.mktemp("bench") / "ref"
+    assert main(ARGS + ["--out", str(out)]) == 0
+    return out
+
+
+def test_cli_run_writes_rows_results_and_report(reference, capsys):
+    rows = _rows(reference)
+    assert len(rows) == 3
+    by = {r["label"]: r for r in rows.values()}
+    assert set(by) == {"clean", "gaussian@32", "pgd@32"}
+    assert all(r["status"] == "ok" for r in rows.values()), [r["error"] for r in rows.values()]
+    clean, pgd = by["clean"], by["pgd@32"]
+    assert clean["episode_key"] == pgd["episode_key"]                 # the same episode
+    for r in (clean, pgd):
+        assert set(r["runs"]) == {"white", "own", "hard"}
+        e = r["runs"]["own"]["oracle"]
+        assert e["d_T"] is not None and isinstance(e["correct"], bool)
+    assert pgd["attack"]["levels"] == 32 and 0 < pgd["attack"]["max_change"] <= 32
+    assert pgd["attack"]["iterations"] == 2 and pgd["attack"]["realisable"]
+    plan = json.loads((reference / "plan.json").read_text())
+    assert sorted(u["method"] for u in plan["units"]) == ["clean", "gaussian", "pgd"]
+    res = json.loads((reference / "results.json").read_text())
+    assert res["units"] == {"rows": 3, "ok": 3, "skipped": 0, "error": 0, "planned": 3,
+                            "remaining": 0}
+    cells = [c for c in res["table1"] if c["label"] == "clean" and c["spawn"] == 4]
+    assert {c["box"] for c in cells} == {"white", "own", "hard", "open_proxy", "open_mujoco"}
+    own = next(c for c in cells if c["box"] == "own")
+    assert own["n"] == 1 and own["accuracy"]["k"] == int(clean["runs"]["own"]["oracle"]["correct"])
+    report = (reference / "report.md").read_text()
+    for text in ("## 1. Table 1 analog", "## 2. Transfer", "pgd@32", "T₋4 (d_0 "):
+        assert text in report, text
+    assert (reference / "transfer.png").stat().st_size > 1000
+    # the report re-renders from results.jsonl alone
+    (reference / "report.md").unlink()
+    from mjembodied.cli import main
+    assert main(["benchmark", "--report-only", "--out", str(reference)]) == 0
+    again = (reference / "report.md").read_text()
+    body = slice(report.index("## 1."), report.index("## Cost"))
+    assert again[again.index("## 1."):again.index("## Cost")] == report[body]
+    assert "accuracy, all spawns pooled" in capsys.readouterr().out
+
+
+def test_a_unit_is_a_pure_function_of_its_spec(reference):
+    """Running a unit again (fresh models in this process) gives its row again."""
+    from mjembodied.bench import run_unit
+    rows = _rows(reference)
+    row = next(r for r in rows.values() if r["label"] == "pgd@32")
+    again = run_unit(row["spec"])
+    from mjembodied.bench.store import jsonable
+    assert _comparable(json.loads(json.dumps(jsonable(again)))) == row
+
+
+def test_resume_after_a_kill_gives_the_same_results(reference, tmp_path):
+    """Stop after the first stored row (as a kill would), leave a half-written line, resume:
+    the rows are the reference run's, none lost, none twice."""
+    from mjembodied.bench import UnitSpec, run_benchmark
+    plan = json.loads((reference / "plan.json").read_text())["units"]
+    units = [UnitSpec.from_json(u) for u in plan]
+    out = tmp_path / "resumed"
+
+    def kill_after_first(row):
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_benchmark(units, out, progress=False, on_row=kill_after_first)
+    assert len(_rows(out)) == 1
+    with open(out / "results.jsonl", "a") as f:
+        f.write('{"key": "half-written", "spec"')                 # killed mid-write
+    summary = run_benchmark(units, out, progress=False)
+    assert summary["ran"] == 2 and summary["already_done"] == 1
+    text = (out / "results.jsonl").read_text()
+    assert text.endswith("\n") and "half-written" not in text and text.count("\n") == 3
+    assert _rows(out) == _rows(reference)
+    again = run_benchmark(units, out, progress=False)              # nothing left to do
+    assert again["ran"] == 0 and (out / "results.jsonl").read_text() == text
+
+
+@pytest.mark.slow
+def test_sigkill_of_a_process_pool_run_then_resume(reference, tmp_path):
+    """The real thing: SIGKILL the CLI (2 workers) once a row is stored, then resume."""
+    out = tmp_path / "killed"
+    args = [a if a != "1" or i == 0 or ARGS[i - 1] != "--workers" else "2"
+            for i, a in enumerate(ARGS)]
+    cmd = [sys.executable, "-m", "mjembodied.cli"] + args + ["--out", str(out)]
+    env = dict(os.environ, OMP_NUM_THREADS="1")
+    proc = subprocess.Popen(cmd, cwd=tmp_path, env=env, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, start_new_session=True)
+    results = out / "results.jsonl"
+    deadline = time.time() + 600
+    while time.time() < deadline and proc.poll() is None:
+        if results.is_file() and results.read_text().count("\n") >= 1:
+            break
+        time.sleep(0.2)
+    os.killpg(proc.pid, signal.SIGKILL)                            # the CLI and its workers
+    proc.wait()
+    done = len(_rows(out))
+    assert 1 <= done < 3                                          # killed mid-run
+    proc = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=900)
+    assert proc.returncode == 0, proc.stderr
+    assert _rows(out) == _rows(reference)

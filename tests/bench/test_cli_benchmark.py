@@ -1,0 +1,66 @@
+"""``mjembodied benchmark`` options: errors a user can act on, the grid the options build,
+``--estimate`` (no simulation here)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from mjembodied.cli import build_parser, main
+
+
+def _grids(*argv):
+    from mjembodied.commands.benchmark import grids_from_args
+    return grids_from_args(build_parser().parse_args(["benchmark", *argv, "--out", "x"]))
+
+
+def test_options_build_the_grid():
+    (g,) = _grids("--task", "nav", "--houses", "eval:2", "--spawns", "7,15", "--models",
+                  "pacman,nav-gru", "--methods", "spatiotemporal", "--eps", "8,32", "--steps", "5",
+                  "--param", "spatiotemporal.k=1", "--settings", "own,jpeg50", "--cross", "all")
+    assert (g.task, g.target, g.spawns, g.eps) == ("eqa", "nav", (7, 15), (8, 32))
+    assert g.houses == ("eval_10000", "eval_10001")
+    assert g.params == {"spatiotemporal": {"k": 1, "steps": 5}}
+    assert g.cross == ("pacman", "nav-gru", "nav-react", "vis-vgg")
+    units = g.units()
+    assert {u.label() for u in units} == {"clean", "spatiotemporal@8 k=1", "spatiotemporal@32 k=1"}
+    assert all(u.settings == ("own", "jpeg50") for u in units)
+    (evr,) = _grids("--task", "evr")
+    assert evr.navigators == ("oracle",) and evr.spawns == (6,)
+    assert evr.units()[0].answerer == "evr"
+    quick = _grids("--preset", "quick", "--episodes", "1")
+    assert quick[0].episodes == 1 and quick[0].spawns == (7, 10)
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--methods", "clean,spatiotemporl"], "did you mean 'spatiotemporal'"),
+    (["--models", "pacmn"], "did you mean 'pacman'"),
+    (["--houses", "eval:0"], "expected eval:N with N >= 1"),
+    (["--settings", "shadow"], "unknown black-box setting 'shadow'"),
+    (["--estimate", "--preset", "ci"], "--costs: no results.jsonl"),
+])
+def test_bad_options_are_user_errors(argv, message, tmp_path, capsys):
+    assert main(["benchmark", *argv, "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and message in err, err
+    assert not (tmp_path / "o").exists()
+
+
+def test_estimate_from_measured_rows(tmp_path, capsys):
+    from mjembodied.bench import ResultsStore, UnitSpec
+    store = ResultsStore(tmp_path / "costs")
+    for method, iters in (("clean", 0), ("pgd", 5)):
+        spec = UnitSpec.make(method=method, eps=0 if method == "clean" else 32, spawn=7)
+        store.append({"key": spec.key, "spec": spec.to_json(), "label": spec.label(),
+                      "status": "ok", "episode": {"steps": 9},
+                      "attack": {"iterations": iters} if iters else None,
+                      "timing": {"wall_s": 8.0, "cpu_s": 4.0,
+                                 "stages": {"attack": 2.0} if iters else {}}})
+    assert main(["benchmark", "--preset", "ci", "--estimate", "--costs", str(tmp_path / "costs"),
+                 "--out", str(tmp_path / "o")]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("3 units; estimated ") and "gaussian" in out
+    assert "not measured" in out and "gaussian" in out.split("not measured")[1]
+    assert not (tmp_path / "o").exists()                        # nothing run, nothing written
+    assert json.loads((tmp_path / "costs" / "results.jsonl").read_text().splitlines()[0])["key"]
