@@ -23,7 +23,7 @@ import numpy as np
 from PIL import Image
 
 from mjembodied.io import inside as _inside
-from mjembodied.io import write_atomic  # noqa: F401  (re-export: old import path)
+from mjembodied.io import write_atomic
 
 from .textures import get_texture, texture_names
 
