@@ -49,7 +49,10 @@ def checkpoint_path(name: str) -> Path:
 
 
 def load(name: str, path=None):
-    """The trained model ``name`` (eval mode) from its shipped checkpoint, or from ``path``."""
+    """The trained model ``name`` from its shipped checkpoint, or from ``path``, frozen as a
+    victim: eval mode and ``requires_grad=False`` on every parameter (gradients still flow to
+    input frames; :meth:`~mjembodied.agents.base.EmbodiedModel.freeze_encoder` makes its heads
+    trainable again for fine-tuning)."""
     kind, arch = MODELS[check_name(name)]
     path = Path(path) if path is not None else checkpoint_path(name)
     if not path.is_file():
@@ -58,7 +61,7 @@ def load(name: str, path=None):
             f"`mjembodied train {_task_of(kind)} --model {name} --out DIR` and copy DIR/{name}.pt there")
     model, metrics = load_checkpoint(path, kind=kind, config=dict(arch, name=name))
     model.metrics = metrics
-    return model
+    return model.freeze()
 
 
 def _task_of(kind: str) -> str:
