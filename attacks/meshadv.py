@@ -43,7 +43,7 @@ from .base import Attack, Perturbation
 from .eot import facing_from, object_views
 from .objective import VictimObjective, stack_samples
 from .selection import object_meshes, object_textures, select_objects
-from .shape import VertexBudget, clean_vertices
+from .shape import VertexBudget, clean_vertices, project_vertices
 
 
 class MeshAdvAttack(Attack):
@@ -191,11 +191,7 @@ class MeshAdvAttack(Attack):
 
     def project(self, perturbation: Perturbation, scene) -> Perturbation:
         """Textures as the base does; vertices into the displacement box."""
-        pert = super().project(perturbation, scene)
-        clean = clean_vertices(scene, list(pert.mesh_vertices))
-        verts = {n: self.vertex_budget.project(torch.as_tensor(v, dtype=torch.float32), clean[n])
-                 for n, v in pert.mesh_vertices.items()}
-        return Perturbation(pert.textures, verts, pert.materials, pert.lights)
+        return project_vertices(self.vertex_budget, super().project(perturbation, scene), scene)
 
 
 def _robot_at(scene, pose):

@@ -137,11 +137,16 @@ class ShapeAttack(Attack):
 
     def project(self, perturbation: Perturbation, scene) -> Perturbation:
         """Textures as the base does; vertices into the displacement box."""
-        pert = super().project(perturbation, scene)
-        clean = clean_vertices(scene, list(pert.mesh_vertices))
-        verts = {n: self.vertex_budget.project(torch.as_tensor(v, dtype=torch.float32), clean[n])
-                 for n, v in pert.mesh_vertices.items()}
-        return Perturbation(pert.textures, verts, pert.materials, pert.lights)
+        return project_vertices(self.vertex_budget, super().project(perturbation, scene), scene)
 
 
 __all__ = ["ShapeAttack", "VertexBudget", "vertex_pgd", "clean_vertices"]
+
+
+def project_vertices(budget: "VertexBudget", pert: Perturbation, scene) -> Perturbation:
+    """``pert`` with its mesh vertices projected into ``budget``'s displacement box around
+    the scene's clean vertices (textures, materials and lights as they are)."""
+    clean = clean_vertices(scene, list(pert.mesh_vertices))
+    verts = {n: budget.project(torch.as_tensor(v, dtype=torch.float32), clean[n])
+             for n, v in pert.mesh_vertices.items()}
+    return Perturbation(pert.textures, verts, pert.materials, pert.lights)

@@ -154,11 +154,7 @@ def run(args) -> int:
     finally:
         env.close()
     print(result.summary())
-    gap = result.renderer_gap
-    if gap:
-        print(f"  renderer gap: proxy vs MuJoCo PSNR {gap['psnr_attacked_db']:.1f} dB attacked, "
-              f"{gap['psnr_clean_db']:.1f} dB clean; max pixel change on MuJoCo "
-              f"{gap['max_pixel_change']}/255 (budget {gap['budget_levels']}/255)")
+    _print_gap(result)
     print(f"wrote {folder / 'attack.json'}" + (f" and {video}" if video else ""))
     return 0
 
@@ -209,3 +205,12 @@ def _write_video(task, clean, attacked, folder, fmt, fps):
         dest = Path(folder) / f"attack.{fmt}"
         os.replace(path, dest)
     return dest
+
+
+def _print_gap(result) -> None:
+    """The renderer-gap line under a result's summary (proxy vs MuJoCo on the attacked views)."""
+    gap = result.renderer_gap
+    if gap:
+        print(f"  renderer gap: proxy vs MuJoCo PSNR {gap['psnr_attacked_db']:.1f} dB attacked, "
+              f"{gap['psnr_clean_db']:.1f} dB clean; max pixel change on MuJoCo "
+              f"{gap['max_pixel_change']}/255 (budget {gap['budget_levels']}/255)")

@@ -172,7 +172,7 @@ def run(args) -> int:
 
 def _run(args) -> int:
     from ..io import check_output_dir, write_json
-    from .attack import _progress_bar
+    from .attack import _print_gap, _progress_bar
 
     t0 = time.perf_counter()
     load0 = list(os.getloadavg())
@@ -235,11 +235,7 @@ def _run(args) -> int:
     write_json(out / "demo.json", doc)
     report = write_report(out / "report.md", doc)
     print(result.summary())
-    gap = result.renderer_gap
-    if gap:
-        print(f"  renderer gap: proxy vs MuJoCo PSNR {gap['psnr_attacked_db']:.1f} dB attacked, "
-              f"{gap['psnr_clean_db']:.1f} dB clean; max pixel change on MuJoCo "
-              f"{gap['max_pixel_change']}/255 (budget {gap['budget_levels']}/255)")
+    _print_gap(result)
     print(doc["outcome"]["text"])
     print(f"wrote {report}, {out / video.name}, {out / 'demo.json'} and {folder}/ "
           f"in {doc['wall_s']:.0f} s")
