@@ -206,12 +206,15 @@ def main(argv=None) -> int:
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--out", required=True, help="folder (results are appended, resumable)")
     args = p.parse_args(argv)
-    from mjembodied.io import check_output_dir, write_json
-    out_dir = check_output_dir(args.out)
+    from mjembodied.io import OutputPathError, check_output_dir, write_json
+    try:
+        methods = parse_methods(args.methods)
+        budgets = [int(e) for e in args.eps.split(",")]
+        out_dir = check_output_dir(args.out)
+    except (ValueError, OutputPathError) as e:
+        p.error(str(e))
     out_dir.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(args.threads)
-    methods = parse_methods(args.methods)
-    budgets = [int(e) for e in args.eps.split(",")]
     jsonl = out_dir / "attack_quality.jsonl"
     rows = [json.loads(line) for line in jsonl.read_text().splitlines() if line.strip()] \
         if jsonl.is_file() else []

@@ -112,8 +112,11 @@ def main(argv=None) -> int:
     p.add_argument("--out", help="folder for attack_speed.json")
     args = p.parse_args(argv)
     if args.out:
-        from mjembodied.io import check_output_dir
-        check_output_dir(args.out)
+        from mjembodied.io import OutputPathError, check_output_dir
+        try:
+            check_output_dir(args.out)
+        except OutputPathError as e:
+            p.error(str(e))
     os.environ.setdefault("OMP_NUM_THREADS", str(args.threads))
     out = run(args)
     print(report(out))
