@@ -13,10 +13,12 @@ The paper then weights each object's update by the w̄ of the selected views it 
 w̄ divides by σ² (not σ), so its scale is arbitrary, and a selected view can have w̄ ≤ 0
 (the third of five views is often below the mean): as a factor on the gradient it would
 *raise* P(y) through that view. :meth:`TrajectoryAttention.update_weights` therefore uses
-the affine image ``ω_k = (w̄_k − min_t w̄_t) / mean_k(…)``:
-the same ranking and the same ratios of differences as w̄, zero for the least important
-view of the trajectory, positive for the selected ones, mean 1 over the K selected views
-(all 1 when every view weighs the same).
+the affine image ``ω_k ∝ ½ + (w̄_k − min_t w̄_t) / (max_t w̄_t − min_t w̄_t)``:
+the same ranking and the same ratios of differences as w̄, but positive — the least
+important view of the trajectory would weigh ½, the most important 1½ — scaled to mean 1
+over the K selected views (all 1 when every view weighs the same). A weight of 0 for the
+least important view would silence the objects seen only there, and ReLU'd Grad-CAM ties
+many views at 0.
 
 Example::
 
@@ -87,13 +89,15 @@ class TrajectoryAttention:
         return tuple(self.steps[i] for i in self.top)
 
     def update_weights(self) -> dict:
-        """``{step: ω_k}`` for the selected views (see the module docstring): w̄ shifted so
-        the least important view of the trajectory weighs 0 and scaled to mean 1."""
-        shifted = np.asarray([self.weights[i] for i in self.top]) - float(self.weights.min())
-        if not np.all(np.isfinite(shifted)) or shifted.mean() <= 0:
-            shifted = np.ones(len(self.top))
-        shifted = shifted / shifted.mean()
-        return {self.steps[i]: float(s) for i, s in zip(self.top, shifted)}
+        """``{step: ω_k}`` for the selected views (see the module docstring): w̄ mapped
+        affinely onto [½, 1½] over the trajectory, then scaled to mean 1."""
+        w = np.asarray(self.weights, dtype=np.float64)
+        span = float(w.max() - w.min()) if w.size else 0.0
+        if not np.all(np.isfinite(w)) or span <= 0:
+            return {self.steps[i]: 1.0 for i in self.top}
+        omega = np.asarray([0.5 + (w[i] - w.min()) / span for i in self.top])
+        omega = omega / omega.mean()
+        return {self.steps[i]: float(v) for i, v in zip(self.top, omega)}
 
     def frame_weights(self) -> dict:
         """``{step: w̄_t}`` for every view (what ``attack.json`` stores)."""

@@ -15,15 +15,25 @@ Method:
    views the victim read (on the recorded MuJoCo frames), normalised
    ``w̄ = (w − μ)/(σ² + ε)``; the top K (3) views are attacked.
 2. **Contextual objects** (:mod:`~mjembodied.attacks.context`): every house object in those
-   views (segmentation), ranked by attention-weighted pixel share; the first M (all).
+   views (segmentation), ranked by attention-weighted pixel share; the first M (all). With
+   ``structure=True`` (the default) the rooms' floor, wall and ceiling surfaces count as
+   objects too — in the paper's SUNCG houses the room shells are objects of the house as
+   well; here they decide colour questions: a blue bathtub at 32/255 stays P(blue) = 1.0
+   with objects alone and goes to 0.0 with its room's walls (eval_10003, seed 1).
 3. **Update** ``Δφ_m = Σ_k 1(x_m ∈ Φ(S_k)) · ω_k · ∇_{φ_m} L`` — each object's texture
    gradient is scaled by the summed weight ω of the selected views it appears in (ω is the
    affine image of w̄ that keeps every selected view's sign positive, see
    :meth:`TrajectoryAttention.update_weights`).
-4. **Loss** ``L = E_c[P(y | S, R(X, c)) + λ ‖R(X, c) − R(X_adv, c)‖]`` with λ = 1; ‖·‖ is the
-   root-mean-square colour change of a view (the L2 norm over √(3HW); the raw L2 norm of a
-   224² image would outweigh a probability a hundredfold). The frames the victim reads but
-   that were not selected are rendered with the current textures too (no gradient).
+4. **Loss** ``L = E_c[L_adv(y | S, R(X, c)) + λ ‖R(X, c) − R(X_adv, c)‖]`` with λ = 1; ‖·‖
+   is the root-mean-square colour change of a view (the L2 norm over √(3HW); the raw L2 norm
+   of a 224² image would outweigh a probability a hundredfold). The paper's ``L_adv`` is
+   P(y) (``loss="prob"``); the default is the margin ``z_y − max_{j≠y} z_j`` of the logits
+   (``loss="margin"``; "log" is log P): a confident answer has P(y) = 1.0 in float32, its
+   gradient vanishes, and the perceptual term then holds the textures at the clean ones —
+   measured on a red wardrobe at 32/255, P stays 1.0 with P(y) and falls to 0.0 with the
+   margin. Flipping the answer is the same event for all three (margin < 0 ⇔ y is not the
+   argmax). The frames the victim reads but that were not selected are rendered with the
+   current textures too (no gradient).
 5. **EOT** (:mod:`~mjembodied.attacks.eot`): per attacked object, ``eot_views`` (5) views
    one metre from it at azimuths uniform over [0°, 180°] (free space only), each standing in
    for the selected view that shows the object best; plus ``jitter`` re-takes of the selected
@@ -32,9 +42,10 @@ Method:
 6. **Optimiser**: SGD, momentum 0.9, weight decay 1e-4 on the perturbation δ, 60
    iterations; each iteration the gradient is divided by its root mean square over the
    texels that receive any, so that the learning rate ``lr`` is in units of the budget (a
-   typical texel steps ``lr · ε`` before momentum; the probability's own gradient shrinks by
-   orders of magnitude as it saturates). Every iterate is projected into the budget and snapped to the uint8 grid
-   (straight-through), so the proxy optimises what is written back.
+   typical texel steps ``lr · ε`` before momentum; the loss's own gradient shrinks by
+   orders of magnitude as it saturates). Every iterate is projected into the budget and
+   snapped to the uint8 grid (straight-through), so the proxy optimises what is written
+   back.
 7. ``transfer_eot=True`` (beyond the paper, :mod:`~mjembodied.attacks.transfer`): JPEG at
    ``jpeg_quality`` on the textures (exact forward, differentiable-JPEG gradient) in half
    the iterations, and on most views lighting / tint jitter, uint8 noise and either the
@@ -47,8 +58,10 @@ Method:
 All views and EOT samples of an iteration go through one ``proxy.shade`` on cached
 G-buffers and one victim encoder pass (views shared by samples are encoded once).
 
-Defaults: eps 32/255, steps 60, K 3, M all, λ 1, lr 0.1, momentum 0.9, weight decay 1e-4,
-5 EOT views per object, 2 jitter copies, 8 EOT samples per iteration.
+Defaults: eps 32/255, steps 60, K 3, M all (room surfaces included), margin loss, λ 1,
+lr 0.1, momentum 0.9, weight decay 1e-4, 5 EOT views per object, 2 jitter copies, 8 EOT
+samples per iteration, no transfer_eot. ``loss="prob", structure=False`` is the paper's
+method to the letter.
 
 Example::
 
@@ -85,10 +98,10 @@ _VIEW_CACHE: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
 
 DEFAULTS = {
     "k": 3, "m": None, "layer": None, "lam": 1.0, "lr": 0.1, "momentum": 0.9,
-    "weight_decay": 1e-4, "loss": "prob", "eot_views": 5, "eot_distance": 1.0,
+    "weight_decay": 1e-4, "loss": "margin", "eot_views": 5, "eot_distance": 1.0,
     "eot_min_share": 0.002, "jitter": 2, "jitter_xy": 0.05, "jitter_yaw": 4.0,
     "eot_batch": 8, "transfer_eot": False, "jpeg_quality": 75, "tv": 0.0, "palette": 0.0,
-    "batch_views": True, "normalise": "rms", "rest_refresh": None,
+    "batch_views": True, "normalise": "rms", "rest_refresh": None, "structure": True,
 }
 
 
@@ -98,7 +111,8 @@ class SpatiotemporalAttack(Attack):
     Parameters (besides ``eps``, ``steps``, ``seed``): ``k`` views; ``m`` contextual objects
     (None: all); ``layer`` Grad-CAM layer (None: the encoder's last); ``lam`` λ; ``lr``,
     ``momentum``, ``weight_decay`` (SGD); ``loss`` "prob" (the paper's P(y)), "log"
-    (log P(y)) or "margin" (correct logit minus the best other: keeps widening the flip); ``eot_views`` per object, ``eot_distance`` (m), ``eot_min_share`` (pixel
+    (log P(y)) or "margin" (correct logit minus the best other; the default, see the
+    module docstring); ``eot_views`` per object, ``eot_distance`` (m), ``eot_min_share`` (pixel
     share an EOT view must show of its object), ``jitter`` copies, ``jitter_xy`` (m σ),
     ``jitter_yaw`` (° σ), ``eot_batch`` samples per iteration; ``transfer_eot``,
     ``jpeg_quality`` (None: PNG); ``tv``, ``palette`` weights; ``batch_views`` (False:
@@ -106,7 +120,8 @@ class SpatiotemporalAttack(Attack):
     ``normalise`` "rms" / "max" (the gradient scale divided out each step); ``rest_refresh``
     how often (iterations) the read-but-unselected views showing attacked textures are
     re-rendered (None: every iteration when there are at most 4, else every 4th — the
-    navigator reads every step of the trajectory).
+    navigator reads every step of the trajectory); ``structure`` (default True) also
+    perturbs the floor, wall and ceiling textures seen in the selected views.
     """
 
     name = "spatiotemporal"
@@ -179,7 +194,10 @@ class SpatiotemporalAttack(Attack):
                 raise ValueError("target-only needs the record's 'targets' (the question's "
                                  "target object)")
         m = self.params["m"]
-        objs = contextual_objects(segs, omega, scene.objects, scene.model,
+        records = dict(scene.objects)
+        if self.params["structure"] and only is None:
+            records.update(structure_records(scene))
+        objs = contextual_objects(segs, omega, records, scene.model,
                                   m=None if m is None else int(m), only=only)
         if not objs and only is not None:
             # the target is in none of the selected views: use every view it is seen in
@@ -219,6 +237,8 @@ class SpatiotemporalAttack(Attack):
             walls = occupancy.union(occupancy.colliding,
                                     at_height=float(scene.camera_at(steps[0]).pos[2]))
             for obj in objects:
+                if obj.id not in scene.objects:   # room surfaces: no object to walk around
+                    continue
                 record = scene.objects[obj.id]
                 geoms = torch.as_tensor(scene.object_geoms(obj.id), dtype=torch.long)
                 step = max(selected, key=lambda s: (obj.shares.get(s, 0.0), s))
@@ -402,6 +422,22 @@ class SpatiotemporalAttack(Attack):
             with torch.no_grad():
                 cache[key] = (gb, scene.proxy.shade(gb))
         return cache[key][1]
+
+
+def structure_records(scene) -> dict:
+    """Room surfaces as contextual "objects" (``structure=True``): {"room_0.walls":
+    {"category": "walls", "geoms": [...], "textures": [...]}, ...} for the floor, walls and
+    ceiling of every room of ``house.json`` whose geom and texture the model has."""
+    import mujoco
+    out = {}
+    for room in scene.house.get("rooms", []):
+        for part in ("floor", "walls", "ceiling"):
+            name = f"{room['id']}.{part}"
+            gid = mujoco.mj_name2id(scene.model, mujoco.mjtObj.mjOBJ_GEOM, name)
+            tid = mujoco.mj_name2id(scene.model, mujoco.mjtObj.mjOBJ_TEXTURE, name)
+            if gid >= 0 and tid >= 0:
+                out[name] = {"category": part, "geoms": [name], "textures": [name]}
+    return out
 
 
 def _posed_data(scene, pose):

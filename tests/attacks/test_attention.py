@@ -49,11 +49,19 @@ def test_update_weights_keep_the_selected_views_positive_mean_one():
     assert wbar[2] < 0               # the third selected view is below the mean ...
     w = att.update_weights()
     assert set(w) == {9, 8, 7}
-    assert all(v > 0 for v in w.values())   # ... yet weighs positively
+    assert all(v > 0.3 for v in w.values())   # ... yet weighs clearly positively
     np.testing.assert_allclose(np.mean(list(w.values())), 1.0)
     assert w[9] > w[8] > w[7]
     # same ratios of differences as w̄
     np.testing.assert_allclose((w[9] - w[8]) / (w[8] - w[7]), (wbar[4] - wbar[3]) / (wbar[3] - wbar[2]))
+
+
+def test_update_weights_of_views_tied_at_the_minimum_stay_positive():
+    raw = np.array([0.0, 0.0, 0.0, 0.0, 2.0])      # ReLU'd Grad-CAM often ties at 0
+    wbar = normalise(raw)
+    att = TrajectoryAttention(tuple(range(5)), raw, wbar, tuple(top_k(wbar, 3)), 0.5, "conv4")
+    w = att.update_weights()
+    assert w[4] == pytest.approx(3 * 1.5 / 2.5) and w[3] == w[2] == pytest.approx(3 * 0.5 / 2.5)
 
 
 def test_update_weights_uniform_when_all_views_weigh_the_same():

@@ -123,11 +123,23 @@ def test_attack_lowers_p_within_budget_on_the_selected_objects(eqa_scene, st_res
     assert att["steps"] == list(s.steps_used) and len(att["top_steps"]) == 3
     assert set(att["top_steps"]) <= set(s.steps_used)
     assert set(int(k) for k in r.frame_weights) == set(s.steps_used)
-    # contextual objects: exactly the textured objects the segmentation shows in the K views
+    # contextual objects: exactly the textured objects (and room surfaces) the segmentation
+    # shows in the K views
+    import mujoco
+
+    from mjembodied.attacks.spatiotemporal import structure_records
     seen = set(s.visible_objects(att["top_steps"]))
     textured = {o for o in seen if s.object_textures(o)}
-    assert set(r.objects) == textured
-    allowed = {t for o in r.objects for t in s.object_textures(o)}
+    rooms = structure_records(s)
+    seg = s.segmentation[att["top_steps"]]
+
+    def in_view(rec):
+        ids = [mujoco.mj_name2id(s.model, mujoco.mjtObj.mjOBJ_GEOM, g) for g in rec["geoms"]]
+        return bool(torch.isin(seg, torch.as_tensor(ids)).any())
+    shown = {n for n, rec in rooms.items() if in_view(rec)}
+    assert shown and set(r.objects) == textured | shown
+    allowed = {t for o in r.objects for t in (rooms[o]["textures"] if o in rooms
+                                             else s.object_textures(o))}
     assert set(r.textures) <= allowed and r.textures
     clean = s.clean_textures(list(r.textures))
     for name, tex in r.textures.items():
