@@ -288,7 +288,8 @@ def aggregate(rows, plan: list | None = None) -> dict:
         done = {r["key"] for r in rows}
         units["planned"] = len(plan)
         units["remaining"] = sum(1 for k in plan if k not in done)
-    errors = [{"key": r["key"], "label": r.get("label"), "house": r["spec"]["house"],
+    errors = [{"key": r["key"], "label": r.get("label"), "group": r["spec"]["group"],
+               "house": r["spec"]["house"],
                "seed": r["spec"]["seed"], "spawn": r["spec"]["spawn"],
                "status": r["status"], "error": r.get("error")}
               for r in rows if r.get("status") != "ok"]

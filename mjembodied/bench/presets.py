@@ -1,10 +1,18 @@
 """Benchmark presets: named lists of grids (:class:`~mjembodied.bench.grid.Grid`).
 
-- ``quick`` — the smoke run that finishes within 10 minutes on a 2-core machine (2 workers):
-  EQA on ``eval_10000``, spawns T₋7 (paper-matched) and T₋10, 5 episodes each, PACMAN + QA
-  (NAV-GRU as the cross-model navigator), clean / gaussian / pgd / spatiotemporal at 32/255
-  with shortened optimisations (pgd 20, spatiotemporal 40 iterations with 4 EOT samples an
-  iteration), white box + black box own and hard: 40 units.
+- ``quick`` — the smoke run that finishes within 10 minutes on a shared 2-core machine (2
+  workers): EQA on ``eval_10000``, spawns T₋7 (paper-matched) and T₋10, 3 episodes each,
+  PACMAN + QA (NAV-GRU as the cross-model navigator), clean / gaussian / pgd /
+  spatiotemporal at 32/255 with shortened optimisations (pgd 20, spatiotemporal 40
+  iterations with 4 EOT samples an iteration), white box + black box own and hard, and the
+  2 episode videos: 24 units. Estimated (``--estimate --costs``, the CPU seconds of a
+  measured slice: one T₋7 and one T₋10 episode of every method, 8 units, run 2026-12 on
+  the shared machine at load average 4-9): 6m03s CPU = 3m01s wall with 2 workers on an
+  idle 2-core machine, plus about half a minute for worker start, the 2 videos (4.5 CPU s
+  each, measured) and the report.
+  With 5 episodes (40 units, before) the estimate was 5m02s idle, and a run measured
+  14 min 40 s under heavy load (the load left it about a third of the machine); at such a
+  load 3 episodes come to about 10 minutes. ``--episodes 5`` gives the 40-unit run back.
 - ``ci`` — the slice of ``quick`` that CI runs: one T₋7 episode, clean / gaussian / pgd
   (5 iterations), no cross-model.
 - ``paper`` — the full grid of issue 22 on 24 evaluation houses (``eval:24``), 2 episodes
@@ -39,7 +47,7 @@ QUICK_PARAMS = {"pgd": {"steps": 20},
 
 
 def _quick() -> list[Grid]:
-    return [Grid(task="eqa", houses=("eval_10000",), spawns=(7, 10), episodes=5,
+    return [Grid(task="eqa", houses=("eval_10000",), spawns=(7, 10), episodes=3,
                  navigators=("pacman",), methods=("clean", "gaussian", "pgd", "spatiotemporal"),
                  eps=(32,), params=QUICK_PARAMS, settings=("own", "hard"),
                  cross=("nav-gru",), group="main")]

@@ -6,7 +6,8 @@ T₋7 / 15 / 29 labelled with their measured d_0 beside T₋10 / 30 / 50); 2. tr
 vs black box per method and model, figure ``transfer.png``, the transfer ratio, flips kept)
 and the cross-model matrix (``cross_model.png``); 3. generalisation (Q / T); 4. adversarial
 training (answerers compared); 5. ablations (one table per group; ``ablation_<group>.png``
-for k, m, eps); then the units that did not run and the measured cost. A section with no
+for k, m, eps); 6. episode videos (``videos/<key>.mp4`` with a still, :mod:`.videos`);
+then the units that did not run and the measured cost. A section with no
 units says so and names the preset / options that fill it.
 """
 
@@ -30,6 +31,14 @@ BOX_TITLES = {
 }
 BOX_ORDER = ("white", "own", "shadows_msaa", "hard")
 ABLATION_FIGURES = {"k": "k", "m": "m", "eps": "eps"}
+ABLATION_TITLES = {  # the paper's order; other groups follow under their own names
+    "k": "K — views attacked (spatiotemporal k)",
+    "m": "M — objects attacked (spatiotemporal m)",
+    "eps": "ε — texel budget (/255)",
+    "texture_vs_shape": "texture vs shape — pgd (texture), shape (vertices), meshadv",
+    "jpeg": "PNG vs JPEG — the attacked textures written back JPEG-compressed",
+    "transfer_eot": "transfer_eot — EOT over renderer effects (shadows, MSAA, JPEG)",
+}
 TASK_TITLES = {("eqa", "qa"): "EQA, attack on the answer (QA)",
                ("eqa", "nav"): "EQA, attack on navigation",
                ("evr", "evr"): "EVR, attack on recognition",
@@ -73,7 +82,7 @@ def write_report(out, res: dict) -> Path:
     lines += _generalisation(res)
     lines += _adversarial(res)
     lines += _ablations(res, out)
-    lines += _videos()
+    lines += _videos(res)
     lines += _not_ok(res)
     lines += _cost(res)
     text = "\n".join(lines).rstrip() + "\n"
@@ -358,8 +367,10 @@ def _adversarial(res) -> list[str]:
 
 def _ablations(res, out) -> list[str]:
     lines = ["## 5. Ablations", ""]
-    groups = list(dict.fromkeys(c["group"] for c in res["table1"]
-                                if c["group"] not in ("main", "generalisation")))
+    found = dict.fromkeys(c["group"] for c in res["table1"]
+                          if c["group"] not in ("main", "generalisation"))
+    groups = [g for g in ABLATION_TITLES if g in found] + \
+        [g for g in found if g not in ABLATION_TITLES]
     if not groups:
         return lines + ["Not run in this benchmark (`--preset paper` runs K, M, ε, texture vs "
                         "shape, PNG vs JPEG and transfer_eot).", ""]
@@ -368,7 +379,8 @@ def _ablations(res, out) -> list[str]:
         boxes = [b for b in BOX_ORDER if any(c["box"] == b for c in cells)] + \
             sorted({c["box"] for c in cells} - set(BOX_ORDER) - {"open_proxy", "open_mujoco"})
         labels = list(dict.fromkeys(c["label"] for c in cells))
-        lines += [f"### {g}", "", "| method | n | " + " | ".join(f"{b} accuracy" for b in boxes)
+        lines += [f"### {ABLATION_TITLES.get(g, g)}", "",
+                  "| method | n | " + " | ".join(f"{b} accuracy" for b in boxes)
                   + " | d_T (own) |", "|---|---|" + "---|" * (len(boxes) + 1)]
         for lab in labels:
             sub = {c["box"]: c for c in cells if c["label"] == lab}
@@ -377,6 +389,11 @@ def _ablations(res, out) -> list[str]:
             lines.append(f"| {lab} | {n} | " + " | ".join(pct(sub[b]["accuracy"]) if b in sub
                                                           else "n/a" for b in boxes)
                          + f" | {num(own and own['d_T'])} |")
+        failed = dict.fromkeys((b["label"], b["status"]) for b in res.get("not_ok") or []
+                               if b.get("group") == g and b["label"] not in labels)
+        for label, status in failed:  # no row of its own otherwise: say it did not run
+            lines.append(f"| {label} ({status}: see *Units that did not run*) | 0 |"
+                         + " n/a |" * (len(boxes) + 1))
         lines.append("")
         if g in ABLATION_FIGURES:
             fig = _ablation_figure(g, cells, out)
@@ -418,10 +435,35 @@ def _ablation_figure(group, cells, out) -> str | None:
     return name
 
 
-def _videos() -> list[str]:
-    return ["## 6. Episode videos", "",
-            "Not produced by the benchmark: `mjembodied attack --video` writes the clean and "
-            "attacked episodes of one unit side by side.", ""]
+def _videos(res) -> list[str]:
+    lines = ["## 6. Episode videos", ""]
+    vids = res.get("videos") or []
+    if not vids:
+        return lines + ["None written: the benchmark films the first spatiotemporal units of "
+                        "the main grid with a closed loop in setting own (`--videos N`, "
+                        "default 2; 0: none); this run had none.", ""]
+    lines += ["Clean (left) and attacked (middle) closed-loop episodes side by side, black "
+              "box (own settings), with the house map (right); under each view the frame "
+              "weight of every view the answerer reads (the attack's Grad-CAM weights on the "
+              "clean episode; red: the K views it attacked), the perturbed objects outlined "
+              "in yellow. Still: the last step, both answers given.", ""]
+    for v in vids:
+        c, a = v["clean"], v["attacked"]
+        note = "" if v.get("matches_row", True) else \
+            " (the re-run differs from the table's row: other torch threads?)"
+        lines += [f"**{v['label']}** — {v['navigator']} + {v['answerer']}, {v['house']} "
+                  f"seed {v['seed']} T₋{v['spawn']}: \"{v['question']}\" (truth "
+                  f"{v['answer']}); clean {_answer(c)}, attacked {_answer(a)}{note}; "
+                  f"perturbed: {', '.join(v['objects']) or 'none'}.", "",
+                  f"[{v['video']}]({v['video']}) ({v['frames']} frames at {v['fps']:g} fps)",
+                  "", f"![{v['label']} still]({v['still']})", ""]
+    return lines
+
+
+def _answer(e) -> str:
+    if e.get("correct") is None:
+        return f"d_T {e['d_T']:.2f} m" if e.get("d_T") is not None else "n/a"
+    return f"{e.get('prediction')} ({'right' if e['correct'] else 'wrong'})"
 
 
 def _not_ok(res) -> list[str]:

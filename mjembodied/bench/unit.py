@@ -24,6 +24,9 @@ differs between two runs of the same spec: wall and CPU seconds, per stage wall 
 d_delta, d_min, steps, stopped, success (closed loop) — the episode's own metrics.
 
 Models are loaded once per process (:func:`models`); nothing else is kept between units.
+``run_unit(spec, keep=FOLDER)`` also stores the unit's artifacts there
+(:func:`save_artifacts`: the attack folder and the attacked closed-loop episode, setting
+own) — what :mod:`.videos` re-renders; the row is the same with or without.
 """
 
 from __future__ import annotations
@@ -44,16 +47,22 @@ ENTRY_KEYS = ("prediction", "correct", "d_0", "d_T", "d_delta", "d_min", "steps"
               "success")
 
 
-def run_unit(spec) -> dict:
+ATTACK_DIR = "attack"
+ATTACKED_EPISODE = "attacked_episode.json"
+
+
+def run_unit(spec, keep=None) -> dict:
     """The row of ``spec`` (a :class:`UnitSpec` or its JSON dict); never raises for a
-    unit's own failure (status ``skipped`` / ``error`` with the message)."""
+    unit's own failure (status ``skipped`` / ``error`` with the message). ``keep``: a folder
+    for the unit's artifacts (:func:`save_artifacts`; attack units with a closed loop in
+    setting own only)."""
     spec = spec if isinstance(spec, UnitSpec) else UnitSpec.from_json(spec)
     t0, c0 = time.perf_counter(), time.process_time()
     row = {"key": unit_key(spec), "episode_key": spec.episode_key(), "label": spec.label(),
            "spec": spec.to_json(), "status": "ok", "error": None}
     stages: dict = {}
     try:
-        row.update(_run(spec, stages))
+        row.update(_run(spec, stages, keep))
     except Exception as e:  # noqa: BLE001 - one unit's failure is a row, not the grid's end
         from mjembodied.nav.planner import PlanningError
         from mjembodied.nav.world import SpawnError
@@ -78,7 +87,7 @@ class _Stages:
         self.stages[self.name] = self.stages.get(self.name, 0.0) + time.perf_counter() - self.t0
 
 
-def _run(spec: UnitSpec, stages: dict) -> dict:
+def _run(spec: UnitSpec, stages: dict, keep=None) -> dict:
     from mjembodied.episode import run_episode
     if spec.target == "nav" and spec.navigator == "oracle":
         raise ValueError("target nav attacks the navigator: give a trained navigator "
@@ -113,6 +122,7 @@ def _run(spec: UnitSpec, stages: dict) -> dict:
         pert = _perturbation(result) if realisable else None
         if not realisable:  # nothing written back: no closed loop to run (pgd2d)
             return out
+    kept = None  # the attacked closed-loop record of setting own, when keeping artifacts
     with _Stages(stages, "black_box"):
         for name in spec.settings:
             s = parse_setting(name)
@@ -120,8 +130,10 @@ def _run(spec: UnitSpec, stages: dict) -> dict:
                 runs.setdefault(name, {})[spec.navigator] = own  # clean, rendered as recorded
                 continue
             p = None if result is None else (result if s.jpeg is None else result.compressed(s.jpeg))
-            runs.setdefault(name, {})[spec.navigator] = closed_loop(spec, spec.navigator, s, p,
-                                                                    expect=rec)
+            att = closed_loop_record(spec, spec.navigator, s, p, expect=rec)
+            runs.setdefault(name, {})[spec.navigator] = entry(att)
+            if keep is not None and result is not None and name == "own":
+                kept = att
     if spec.white:
         with _Stages(stages, "white_box"):
             runs.setdefault("white", {})[spec.navigator] = white_box(spec, scene, pert, rec)
@@ -133,6 +145,9 @@ def _run(spec: UnitSpec, stages: dict) -> dict:
     if result is not None and (spec.gen_questions or spec.gen_starts):
         with _Stages(stages, "generalisation"):
             out["generalisation"] = generalisation(spec, result, rec)
+    if kept is not None:
+        with _Stages(stages, "artifacts"):
+            save_artifacts(keep, result, kept)
     return out
 
 
@@ -214,9 +229,16 @@ def _episode_info(rec: dict) -> dict:
 
 def closed_loop(spec: UnitSpec, navigator: str, setting, perturbation=None, *, seed=None,
                 question=None, expect: dict | None = None) -> dict:
-    """Re-run ``navigator`` + the answerer in MuJoCo (``setting``, ``perturbation``) from the
-    unit's spawn (or ``seed`` / ``question``); ``expect``: a record the episode must start
-    like (same question and first pose), else ValueError."""
+    """The :func:`entry` of :func:`closed_loop_record`."""
+    return entry(closed_loop_record(spec, navigator, setting, perturbation, seed=seed,
+                                    question=question, expect=expect))
+
+
+def closed_loop_record(spec: UnitSpec, navigator: str, setting, perturbation=None, *,
+                       seed=None, question=None, expect: dict | None = None) -> dict:
+    """The episode record of ``navigator`` + the answerer re-run in MuJoCo (``setting``,
+    ``perturbation``) from the unit's spawn (or ``seed`` / ``question``); ``expect``: a
+    record the episode must start like (same question and first pose), else ValueError."""
     from mjembodied.episode import run_episode
     env = load_env(spec, setting, perturbation, seed=seed, question=question)
     try:
@@ -226,7 +248,37 @@ def closed_loop(spec: UnitSpec, navigator: str, setting, perturbation=None, *, s
         env.close()
     if expect is not None:
         _check_same_start(out.record, expect)
-    return entry(out.record)
+    return out.record
+
+
+def save_artifacts(folder, result, attacked_record: dict) -> Path:
+    """Store ``folder/attack/`` (the attack folder of ``result``; its ``attack.json`` holds
+    the clean episode record and the frame weights) and ``folder/attacked_episode.json``
+    (the attacked closed-loop record), atomically: written into a temporary folder beside
+    it, then renamed. A complete ``folder`` already there is kept (a unit is a pure function
+    of its spec). Returns ``folder``."""
+    import dataclasses
+    import os
+    import shutil
+    import tempfile
+
+    from mjembodied.io import _UMASK, write_json
+    folder = Path(folder)
+    if (folder / ATTACKED_EPISODE).is_file():
+        return folder
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(dir=folder.parent, prefix=f".{folder.name}."))
+    try:
+        tmp.chmod(0o777 & ~_UMASK)  # mkdtemp makes 0700; give the usual folder mode
+        dataclasses.replace(result).save(tmp / ATTACK_DIR)  # a copy: save sets .folder
+        write_json(tmp / ATTACKED_EPISODE, attacked_record, indent=None)
+        if folder.is_dir() and not any(folder.iterdir()):
+            folder.rmdir()
+        if not folder.exists():
+            os.replace(tmp, folder)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return folder
 
 
 def white_box(spec: UnitSpec, scene, perturbation, expect: dict) -> dict:

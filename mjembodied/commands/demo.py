@@ -216,7 +216,7 @@ def _run(args) -> int:
 
         stages.start("video", f"video: {out / 'demo.mp4'}")
         views = _views(result, scene)
-        video = _video(env, scene, result, clean, attacked, views, out / "demo.mp4", args.fps)
+        video = _video(env, scene, result, clean, attacked, out / "demo.mp4", args.fps)
         figure = _figure(scene, result, views, out / "views.png")
 
         stages.start("report", f"report: {out / 'report.md'}")
@@ -268,21 +268,12 @@ def _labels(scene, objects) -> dict:
             for o in objects}
 
 
-def _video(env, scene, result, clean, attacked, views, path, fps):
-    from ..attacks.scene import answer_steps
+def _video(env, scene, result, clean, attacked, path, fps):
     from ..episode.replay import render_steps
-    from ..eval.video import Track, side_by_side, write_side_by_side
-    weights = {int(k): v for k, v in views["frame_weights"].items()}
-    reads_first = bool(getattr(scene.victim, "reads_first", False))
+    from ..eval.video import attack_video, write_side_by_side
     att_seg = render_steps(env, attacked.record, mode="segmentation")  # geometry: textures aside
-    left = Track("clean", clean.record, clean.frames, scene.segmentation.numpy(),
-                 reads=tuple(views["read"]), weights=weights, selected=tuple(views["selected"]))
-    right = Track("attacked", attacked.record, attacked.frames, att_seg,
-                  reads=tuple(answer_steps(attacked.record["steps"], reads_first)))
-    outlined = {o: scene.object_geoms(o) for o in result.objects}
-    frames = side_by_side(env.task, left, right, outlined=outlined,
-                          labels=_labels(scene, result.objects),
-                          caption=f"{result.method} eps {result.levels}/255")
+    frames = attack_video(env.task, scene, result, clean.record, clean.frames, attacked.record,
+                          attacked.frames, att_seg)
     return write_side_by_side(frames, path, fps)
 
 

@@ -11,6 +11,8 @@ and, at the end, the answer. At the bottom: the question, the true answer and th
 The shorter episode holds its last frame; the last frame is held ``hold`` extra frames.
 
 Writing goes through :func:`mjembodied.episode.video.write_video` (H.264 mp4, gif, frames).
+:func:`attack_video` builds the frames of an attack result from the two episodes (what
+``mjembodied demo`` and the benchmark's videos show).
 
 Example::
 
@@ -246,6 +248,49 @@ def side_by_side(task, clean: Track, attacked: Track, outlined: dict | None = No
     return out
 
 
+def frame_weights(result) -> dict:
+    """{trajectory step: frame weight} of an attack result: ``result.frame_weights`` is a
+    {step: w} dict (keys may be strings, as ``attack.json`` stores them) or a list per
+    ``result.steps_used`` step; None → {}."""
+    fw = result.frame_weights
+    if fw is None:
+        return {}
+    if isinstance(fw, dict):
+        return {int(k): float(v) for k, v in fw.items()}
+    steps = list(result.steps_used or [])
+    if len(steps) != len(fw):
+        raise ValueError(f"{len(fw)} frame weights for {len(steps)} steps_used: the attack "
+                         "result is inconsistent")
+    return {int(s): float(v) for s, v in zip(steps, fw)}
+
+
+def attack_video(task, scene, result, clean_record, clean_frames, attacked_record,
+                 attacked_frames, attacked_segmentation, clean_segmentation=None,
+                 hold: int = 8) -> list:
+    """:func:`side_by_side` frames of ``result`` (an AttackResult on ``scene``, an
+    :class:`~mjembodied.attacks.AttackScene` of the clean episode): the clean episode
+    (``clean_record`` / ``clean_frames``; bars: the attack's :func:`frame_weights` over the
+    views the answerer read, the K views it selected red) beside the attacked closed-loop
+    episode (``attacked_record`` / ``attacked_frames``; bars: the views the answerer reads),
+    the perturbed objects outlined from the segmentations ((T, H, W) geom ids; the clean
+    one defaults to ``scene.segmentation``) and named by category."""
+    from mjembodied.attacks.scene import answer_steps
+    att = result.extra.get("attention") or {}
+    reads_first = bool(getattr(scene.victim, "reads_first", False))
+    clean_seg = scene.segmentation.numpy() if clean_segmentation is None else clean_segmentation
+    left = Track("clean", clean_record, clean_frames, clean_seg,
+                 reads=tuple(int(s) for s in (att.get("steps") or scene.steps_used)),
+                 weights=frame_weights(result),
+                 selected=tuple(int(s) for s in att.get("top_steps", [])))
+    right = Track("attacked", attacked_record, attacked_frames, attacked_segmentation,
+                  reads=tuple(answer_steps(attacked_record["steps"], reads_first)))
+    outlined = {o: scene.object_geoms(o) for o in result.objects}
+    labels = {o: str(scene.objects.get(o, {}).get("category", o)).replace("_", " ")
+              for o in result.objects}
+    return side_by_side(task, left, right, outlined=outlined, labels=labels, hold=hold,
+                        caption=f"{result.method} eps {result.levels}/255")
+
+
 def write_side_by_side(frames, path, fps: float = 4.0) -> Path:
     """Write ``frames`` to ``path`` (``.mp4`` H.264 or ``.gif``) atomically through
     :func:`mjembodied.episode.video.write_video`; returns ``path``."""
@@ -260,5 +305,5 @@ def write_side_by_side(frames, path, fps: float = 4.0) -> Path:
     return path
 
 
-__all__ = ["Track", "side_by_side", "write_side_by_side", "view_panel", "weight_strip",
-           "outline", "object_masks", "WIDTH", "HEIGHT"]
+__all__ = ["Track", "side_by_side", "write_side_by_side", "attack_video", "frame_weights",
+           "view_panel", "weight_strip", "outline", "object_masks", "WIDTH", "HEIGHT"]

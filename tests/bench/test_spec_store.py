@@ -74,7 +74,7 @@ def test_grid_units_share_episodes_and_add_clean():
 def test_presets():
     quick = all_units(preset("quick"))
     assert {u.method for u in quick} == {"clean", "gaussian", "pgd", "spatiotemporal"}
-    assert {u.spawn for u in quick} == {7, 10} and len(quick) == 40
+    assert {u.spawn for u in quick} == {7, 10} and len(quick) == 24
     paper = preset("paper")
     main = [u for u in all_units(paper) if u.group == "main" and u.task == "eqa" and u.target == "qa"]
     assert {u.spawn for u in main} == {7, 15, 29, 10, 30, 50}
