@@ -3,27 +3,34 @@
 ``run_benchmark(units, out, executor=None, progress=True)`` writes ``out/plan.json`` (the
 planned unit specs), runs every unit whose key is not yet in ``out/results.jsonl``
 (:class:`~.store.ResultsStore`: a killed run resumes with no unit lost or repeated), appends
-each row as it finishes, then writes ``out/results.json`` and ``out/report.md`` with its
-figures (:mod:`.report`). The bar counts units and shows a cost-weighted ETA: remaining
+each row as it finishes, then writes the episode videos of a few units (``out/videos/``,
+:mod:`.videos`), ``out/results.json`` and ``out/report.md`` with its figures (:mod:`.report`).
+A write that fails (a full disk) stops the run with a :class:`~.store.ResultsWriteError`
+naming the file; Ctrl-C stops it with the finished rows stored and the workers ended: either
+way the same call resumes. The bar counts units and shows a cost-weighted ETA: remaining
 units × the mean wall time of finished units of the same method (over this folder's rows).
 """
 
 from __future__ import annotations
 
 import collections
+import sys
 import time
 from pathlib import Path
 
 from .spec import UnitSpec
-from .store import ResultsStore
+from .store import ResultsStore, writing
+from .videos import DEFAULT as DEFAULT_VIDEOS
 
 PLAN = "plan.json"
 
 
 def write_plan(out, units, meta: dict | None = None) -> Path:
+    """``out/plan.json``; a failed write (a full disk) → ResultsWriteError before any unit runs."""
     from mjembodied.io import write_json
-    return write_json(Path(out) / PLAN, {"format": 1, "meta": meta or {},
-                                         "units": [u.to_json() for u in units]}, indent=None)
+    with writing(Path(out) / PLAN):
+        return write_json(Path(out) / PLAN, {"format": 1, "meta": meta or {},
+                                             "units": [u.to_json() for u in units]}, indent=None)
 
 
 def read_plan(out) -> tuple[list[UnitSpec] | None, dict]:
@@ -71,14 +78,17 @@ def _fmt(seconds) -> str:
 
 
 def run_benchmark(units, out, executor=None, progress: bool = True, on_row=None,
-                  meta: dict | None = None, report: bool = True, limit: int | None = None) -> dict:
+                  meta: dict | None = None, report: bool = True, limit: int | None = None,
+                  videos: int = DEFAULT_VIDEOS) -> dict:
     """Run ``units`` (UnitSpecs) into ``out``; returns {"ran", "already_done", "wall_s",
     "results"} (``results``: the aggregate). ``on_row(row)`` is called after each row is
     stored (a KeyboardInterrupt raised there, or anywhere, stops the run: stored rows stay,
     the rest runs on resume). ``executor``: :mod:`.executor` (default sequential);
-    ``limit``: run at most this many of the units not done yet (the plan keeps them all)."""
+    ``limit``: run at most this many of the units not done yet (the plan keeps them all);
+    ``videos``: episode videos of this many spatiotemporal units (:mod:`.videos`; 0: none),
+    written with the report."""
     from .executor import LocalExecutor
-    from .unit import run_unit
+    from .videos import make_videos, unit_function
     units = list(units)
     keys = [u.key for u in units]
     if len(set(keys)) != len(keys):
@@ -101,7 +111,8 @@ def run_benchmark(units, out, executor=None, progress: bool = True, on_row=None,
     ran = 0
     remaining = {u.key: u for u in todo}
     try:
-        for _, row in executor.imap(run_unit, [u.to_json() for u in todo]):
+        fn = unit_function(out, units, videos if report else 0)
+        for _, row in executor.imap(fn, [u.to_json() for u in todo]):
             store.append(row)
             ran += 1
             remaining.pop(row["key"], None)
@@ -119,6 +130,12 @@ def run_benchmark(units, out, executor=None, progress: bool = True, on_row=None,
     summary = {"ran": ran, "already_done": done_before,
                "wall_s": time.perf_counter() - t0}
     if report:
+        if videos:
+            t1 = time.perf_counter()
+            log = (lambda text: print(text, file=sys.stderr, flush=True)) if progress else None
+            make_videos(out, units, store.rows(), videos, log=log,
+                        threads=getattr(executor, "threads", 1))
+            summary["videos_wall_s"] = time.perf_counter() - t1
         summary["results"] = finish(out, units, wall_s=summary["wall_s"], meta=meta)
     return summary
 
@@ -129,6 +146,7 @@ def finish(out, units=None, wall_s: float | None = None, meta: dict | None = Non
 
     from .aggregate import aggregate
     from .report import write_report
+    from .videos import listed
     out = Path(out)
     if units is None:
         units, planned_meta = read_plan(out)
@@ -141,9 +159,12 @@ def finish(out, units=None, wall_s: float | None = None, meta: dict | None = Non
     if plan is not None:
         rows = [r for r in rows if r["key"] in plan]
     res = aggregate(rows, plan_keys)
+    res["videos"] = listed(out, units)
     res["meta"] = dict(meta or {})
     if wall_s is not None:
         res["meta"]["session_wall_s"] = wall_s
-    write_json(out / "results.json", res)
-    write_report(out, res)
+    with writing(out / "results.json"):
+        write_json(out / "results.json", res)
+    with writing(out / "report.md"):
+        write_report(out, res)
     return res

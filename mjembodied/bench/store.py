@@ -6,15 +6,53 @@ mid-write leaves at most a partial last line (no newline, or not JSON): :func:`r
 ignores it and :meth:`ResultsStore.open` cuts it off before appending, so the next row starts
 on a line of its own. Rows are keyed by the unit's spec hash; a key seen twice keeps its first
 row (the store never writes a key it has), so a resumed run loses and repeats no unit.
+
+A write that fails (a full disk, a quota, a folder made read-only) cuts the file back to its
+last whole row and raises :class:`ResultsWriteError` naming the file and the free space: the
+run stops there, every stored row stays, and the same command resumes once there is room.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
+import shutil
 from pathlib import Path
 
+from mjembodied.io import OutputPathError
+
 RESULTS = "results.jsonl"
+
+
+class ResultsWriteError(OutputPathError):
+    """A results file that could not be written; the message names it and the free space."""
+
+
+def _free(path: Path) -> str:
+    folder = path if path.is_dir() else path.parent
+    try:
+        return f"{shutil.disk_usage(folder).free / 2**20:.1f} MiB free there"
+    except OSError:
+        return "free space unknown"
+
+
+def write_error(path, exc: OSError) -> ResultsWriteError:
+    """The :class:`ResultsWriteError` for ``exc`` raised writing ``path``."""
+    path = Path(path)
+    return ResultsWriteError(
+        f"cannot write {path}: {exc.strerror or exc} ({_free(path)}); the run stopped and "
+        "every finished unit is stored: free some space (or give another --out), then run the "
+        "same command again to resume")
+
+
+@contextlib.contextmanager
+def writing(path):
+    """Turn an OSError raised inside into a :class:`ResultsWriteError` about ``path``."""
+    try:
+        yield
+    except OSError as e:
+        raise write_error(path, e) from e
 
 
 def read_rows(path) -> list[dict]:
@@ -61,6 +99,13 @@ def jsonable(obj):
     return obj
 
 
+def _write_all(fd: int, data: bytes) -> None:
+    view = memoryview(data)
+    while view:  # one write in practice; loop in case the kernel writes less
+        n = os.write(fd, view)
+        view = view[n:]
+
+
 class ResultsStore:
     """Append-only row store at ``folder/results.jsonl``.
 
@@ -96,13 +141,20 @@ class ResultsStore:
             return False
         line = (json.dumps(jsonable(row), sort_keys=True, separators=(",", ":"),
                            allow_nan=False) + "\n").encode()
-        fd = os.open(self.path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o666)
         try:
-            view = memoryview(line)
-            while view:  # one write in practice; loop in case the kernel writes less
-                n = os.write(fd, view)
-                view = view[n:]
+            fd = os.open(self.path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o666)
+        except OSError as e:
+            raise write_error(self.path, e) from e
+        start = -1
+        try:
+            start = os.fstat(fd).st_size
+            _write_all(fd, line)
             os.fsync(fd)
+        except OSError as e:
+            if start >= 0:
+                with contextlib.suppress(OSError):
+                    os.ftruncate(fd, start)  # no partial row left behind
+            raise write_error(self.path, e) from e
         finally:
             os.close(fd)
         self.done.add(key)

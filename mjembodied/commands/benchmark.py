@@ -19,6 +19,7 @@ Examples:
   mjembodied benchmark --preset quick --out out/bench
   mjembodied benchmark --task eqa --houses eval --spawns 7,15,29 --models pacman,nav-gru --methods clean,gaussian,meshadv,zeng,spatiotemporal --out out/bench
   mjembodied benchmark --preset paper --estimate --costs out/bench --out out/paper
+  mjembodied benchmark --preset paper --executor ray --ray-address HEAD:6379 --out out/paper
 """
 
 from __future__ import annotations
@@ -65,6 +66,7 @@ def _param(text: str):
 
 
 def add_arguments(parser) -> None:
+    from ..bench.executor import EXECUTORS
     from ..bench.presets import PRESETS
     g = parser.add_argument_group("what to run")
     g.add_argument("--preset", choices=sorted(PRESETS), default=None,
@@ -109,10 +111,20 @@ def add_arguments(parser) -> None:
     r = parser.add_argument_group("how to run")
     r.add_argument("--out", required=True, help="results folder (resumed if it has results)")
     r.add_argument("--workers", type=positive_int, default=None,
-                   help="parallel worker processes (default: the preset's, quick/paper 2; "
+                   help="parallel worker processes (with --executor ray and no --ray-address: "
+                        "the local Ray instance's CPUs; default: the preset's, quick/paper 2; "
                         "else 1)")
     r.add_argument("--threads", type=positive_int, default=1,
                    help="torch threads per worker (default 1)")
+    r.add_argument("--executor", choices=EXECUTORS, default="local",
+                   help="where the units run: local (this machine: --workers processes; "
+                        "default) or ray (Ray tasks: a local Ray instance with --workers CPUs, "
+                        "or the cluster at --ray-address; needs pip install -e \".[ray]\"); "
+                        "rows go to DIR/results.jsonl either way, resumably")
+    r.add_argument("--ray-address", default=None, metavar="ADDR",
+                   help="with --executor ray: the running Ray cluster to use (HOST:PORT from "
+                        "'ray start --head', auto, or ray://HOST:PORT; every node needs "
+                        "mjembodied installed); default: start a local instance")
     r.add_argument("--estimate", action="store_true",
                    help="print the unit count and estimated run time; run nothing")
     r.add_argument("--costs", default=None,
@@ -122,6 +134,9 @@ def add_arguments(parser) -> None:
                    help="re-aggregate DIR/results.jsonl into results.json and report.md")
     r.add_argument("--limit", type=positive_int, default=None,
                    help="run at most this many of the remaining units (then report)")
+    r.add_argument("--videos", type=nonnegative_int, default=2, metavar="N",
+                   help="clean vs attacked episode videos (DIR/videos/) of the first N "
+                        "spatiotemporal units of the main grid (default 2; 0: none)")
 
 
 def grids_from_args(args):
@@ -203,6 +218,9 @@ def run(args) -> int:
     from ..bench import all_units, make_executor, run_benchmark
     from ..bench.runner import finish
 
+    if args.ray_address is not None and args.executor != "ray":
+        raise ValueError("--ray-address is for the Ray executor: add --executor ray (or leave "
+                         "--ray-address out to run on this machine)")
     out = Path(args.out)
     command = "mjembodied benchmark " + " ".join(sys.argv[2:]) if len(sys.argv) > 2 else None
     if args.report_only:
@@ -213,12 +231,14 @@ def run(args) -> int:
     if args.workers is None:
         args.workers = WORKERS.get(args.preset, 1)
     units = all_units(grids_from_args(args))
-    meta = {"preset": args.preset, "command": command, "workers": args.workers}
+    meta = {"preset": args.preset, "command": command, "workers": args.workers,
+            "executor": args.executor}
     if args.estimate:
         return _estimate(units, args)
     print(f"{len(units)} units -> {out}", file=sys.stderr, flush=True)
-    summary = run_benchmark(units, out, executor=make_executor("local", args.workers, args.threads),
-                            meta=meta, limit=args.limit)
+    executor = make_executor(args.executor, args.workers, args.threads, address=args.ray_address)
+    summary = run_benchmark(units, out, executor=executor, meta=meta, limit=args.limit,
+                            videos=args.videos)
     print(f"ran {summary['ran']} units in {summary['wall_s']:.0f} s "
           f"({summary['already_done']} were done before)", file=sys.stderr)
     _print_summary(summary["results"], out)
