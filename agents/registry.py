@@ -6,7 +6,7 @@ from pathlib import Path
 
 from mjembodied.errors import did_you_mean
 
-from .checkpoint import load_checkpoint, model_classes
+from .checkpoint import CheckpointError, load_checkpoint, model_classes
 
 CHECKPOINT_DIR = Path(__file__).parent / "checkpoints"
 
@@ -19,8 +19,15 @@ MODELS = {
     "qa": ("qa", {"encoder": "eqa_cnn"}),
     "evr": ("evr", {"encoder": "eqa_cnn", "first_frame": True, "target_box": True}),
     "qa-question-only": ("qa-question-only", {"encoder": "eqa_cnn"}),
+    # qa fine-tuned on noisy (GT) / attacked (AT) frames: `mjembodied train qa --noise-sigma | --adversarial`
+    "qa-gt": ("qa", {"encoder": "eqa_cnn"}),
+    "qa-at": ("qa", {"encoder": "eqa_cnn"}),
 }
 NAVIGATORS = tuple(n for n, (k, _) in MODELS.items() if k == "navigator")
+ROBUST_FLAGS = {"qa-gt": "--noise-sigma 0.38", "qa-at": "--adversarial"}  # how `train qa` makes them
+# name → the fine-tuned variants (same model kind and architecture) a checkpoint file loaded as
+# ``load(name, path=...)`` may also hold: the benchmark's ``qa@runs/at/qa-at.pt`` answerers
+VARIANTS = {"qa": ("qa-gt", "qa-at")}
 
 
 def available() -> list[str]:
@@ -52,14 +59,23 @@ def load(name: str, path=None):
     """The trained model ``name`` from its shipped checkpoint, or from ``path``, frozen as a
     victim: eval mode and ``requires_grad=False`` on every parameter (gradients still flow to
     input frames; :meth:`~mjembodied.agents.base.EmbodiedModel.freeze_encoder` makes its heads
-    trainable again for fine-tuning)."""
+    trainable again for fine-tuning). A ``path`` given for ``qa`` may also hold one of its
+    fine-tuned :data:`VARIANTS` (``qa-gt`` / ``qa-at``), returned as that model; any other
+    config name is a :class:`CheckpointError`."""
     kind, arch = MODELS[check_name(name)]
-    path = Path(path) if path is not None else checkpoint_path(name)
+    explicit = path is not None
+    path = Path(path) if explicit else checkpoint_path(name)
     if not path.is_file():
         raise FileNotFoundError(
             f"no checkpoint for {name!r} at {path}; train one with "
-            f"`mjembodied train {_task_of(kind)} --model {name} --out DIR` and copy DIR/{name}.pt there")
-    model, metrics = load_checkpoint(path, kind=kind, config=dict(arch, name=name))
+            f"`mjembodied train {_task_of(kind)} {ROBUST_FLAGS.get(name, '--model ' + name)} --out DIR` "
+            f"and copy DIR/{name}.pt there")
+    allowed = (name, *VARIANTS.get(name, ())) if explicit else (name,)
+    model, metrics = load_checkpoint(path, kind=kind, config=dict(arch))
+    held = model.config.get("name")
+    if held not in allowed:
+        raise CheckpointError(f"checkpoint {path} config differs from the expected one in ['name']: "
+                              f"name={held!r} (expected {' or '.join(map(repr, allowed))})")
     model.metrics = metrics
     return model.freeze()
 
