@@ -310,6 +310,10 @@ class AttackResult:
         _check_doc(doc, path)
         from mjembodied.houses.validate import check_files
         xml = inside(folder, doc.get("house_xml", "house.xml"), what="attack folder")
+        if not xml.is_file():
+            raise FileNotFoundError(f"{path}: its house file {xml.name} is missing from {folder}; "
+                                    "the attack folder is damaged: write it again "
+                                    "(mjembodied attack --out DIR)")
         check_files(folder, xml)  # every file house.xml names lies inside the folder
         try:
             model = mujoco.MjModel.from_xml_path(str(xml))
@@ -326,6 +330,11 @@ class AttackResult:
             if meta.get("file"):
                 inside(folder, meta["file"], what="attack folder")
             textures[name] = _to_u8(get_texture(model, name))
+            recorded = meta.get("shape")
+            if recorded is not None and list(textures[name].shape) != list(recorded):
+                raise ValueError(f"{path}: texture {name!r} has shape {textures[name].shape} in "
+                                 f"{xml.name}, attack.json records {tuple(recorded)}; the attack "
+                                 "folder is damaged (a texture file was replaced)")
             if meta.get("clean_file"):
                 clean_path = inside(folder, meta["clean_file"], what="attack folder")
                 if not clean_path.is_file():

@@ -5,7 +5,9 @@ generator ``numpy.random.default_rng([*stream, house_seed])``, and cached as
 ``<folder>/<house>.pt`` (an :class:`EpisodeSet`: the episodes, no features) beside
 ``<house>.frames`` (the raw uint8 frames) and one ``<house>.<encoder>-<weights>.feats`` per
 encoder that has encoded them. So a run over more houses re-uses every finished house, a killed run
-loses only the houses in progress, and the result does not depend on the number of workers.
+loses only the houses in progress, and the result does not depend on the number of workers. The
+workers are the benchmark's (:mod:`mjembodied.bench.executor`): a worker process that dies is
+replaced and its house generated again.
 """
 
 from __future__ import annotations
@@ -13,8 +15,6 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-from concurrent.futures import ProcessPoolExecutor, as_completed
-from multiprocessing import get_context
 from pathlib import Path
 
 import numpy as np
@@ -118,18 +118,23 @@ def _encode_shard(job: dict) -> str:
 
 
 def _run(worker, jobs, workers: int, desc: str) -> None:
-    """``worker(job)`` for every job, in ``workers`` spawned processes (in-process for one)."""
+    """``worker(job)`` for every job on the benchmark's execution layer
+    (:class:`mjembodied.bench.executor.LocalExecutor`): in this process for one worker or one
+    job, else ``workers`` spawned single-threaded processes. A worker process that dies
+    (SIGKILL, the OOM killer) is replaced and its house done again (a shard's files are written
+    under temporary names, its ``.pt`` last), at most ``executor.RETRIES`` more times; a job's
+    own exception ends the run."""
+    if not jobs:
+        return
+    from mjembodied.bench.executor import LocalExecutor
+    executor = LocalExecutor(workers=max(1, min(int(workers), len(jobs))), threads=1)
     bar = tqdm(total=len(jobs), desc=desc, unit="house", leave=False)
-    if workers <= 1 or len(jobs) <= 1:
-        for job in jobs:
-            worker(job)
+    try:
+        for _ in executor.imap(worker, jobs):
             bar.update()
-    else:
-        with ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=get_context("spawn")) as pool:
-            for fut in as_completed([pool.submit(worker, job) for job in jobs]):
-                fut.result()
-                bar.update()
-    bar.close()
+    finally:
+        executor.close()
+        bar.close()
 
 
 def build_shards(fn: str, task: str, seeds, folder, stream, kwargs: dict, workers: int = 1,

@@ -46,6 +46,7 @@ TASK_TARGET = {"eqa": "qa", "evr": "evr", "objectnav": "nav"}
 TASK_ANSWERER = {"eqa": "qa", "evr": "evr", "objectnav": None}
 CLEAN = "clean"
 KEY_LENGTH = 16
+SEED_MAX = 2 ** 32 - 1
 
 
 @dataclasses.dataclass(frozen=True)
@@ -104,6 +105,9 @@ class UnitSpec:
         f["white"] = bool(f["white"])
         if f["eps"] < 0 or f["eps"] > 255:
             raise ValueError(f"eps is in /255 levels (0..255), got {f['eps']}")
+        for key in ("seed", "attack_seed"):  # what numpy and the environments accept
+            if not 0 <= f[key] <= SEED_MAX:
+                raise ValueError(f"{key} must be an integer in [0, 2**32 - 1], got {f[key]}")
         return cls(**f)
 
     def to_json(self) -> dict:

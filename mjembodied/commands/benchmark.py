@@ -81,7 +81,8 @@ def add_arguments(parser) -> None:
                    help="T-N spawns, e.g. 7,15,29 (paper-matched) or 10,30,50")
     g.add_argument("--episodes", type=positive_int, default=None,
                    help="episodes (seeds) per house and spawn")
-    g.add_argument("--seed", type=int, default=None, help="first episode seed (default 0)")
+    g.add_argument("--seed", type=nonnegative_int, default=None,
+                   help="first episode seed (default 0)")
     g.add_argument("--models", "--navigators", dest="navigators", type=_csv("navigators"),
                    default=None, help="navigators (oracle, pacman, nav-gru, nav-react, vis-vgg)")
     g.add_argument("--answerers", type=_csv("answerers"), default=None,

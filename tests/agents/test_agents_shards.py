@@ -1,12 +1,17 @@
 """Per-house data shards: the data does not depend on the worker count, finished houses are
 re-used, features are added from the stored frames."""
 
+import os
+import signal
+from pathlib import Path
+
 import numpy as np
 import torch
 
 from mjembodied.agents.encoders import build_encoder
 from mjembodied.agents.training.data import EpisodeSet
 from mjembodied.agents.checkpoint import weights_digest
+from mjembodied.agents.training import shards
 from mjembodied.agents.training.shards import build_shards, feature_path, load_shards
 
 SEEDS = [900, 901]  # validation-split houses
@@ -92,3 +97,34 @@ def test_dagger_shards_keep_the_features_the_policy_computed(tmp_path):
     assert feats.shape == frames.shape == (sum(e["length"] for e in EpisodeSet.load(paths[0]).episodes), 3200)
     assert torch.allclose(feats.float(), frames.float(), atol=1e-2)
     assert torch.equal(load_shards(paths, "eqa_cnn", state).feats["eqa_cnn"], feats)
+
+
+_MAKE_SHARD = shards._make_shard  # the real worker (children import this module unpatched)
+
+
+def _killed_once_then_make_shard(job: dict) -> str:
+    """A data worker whose process SIGKILLs itself when it takes the first house, on the first try (the
+    marker file beside the shard folder records the pid), then the real shard generation."""
+    marker = Path(job["out"]).parent.parent / "killed"
+    if job["seed"] == SEEDS[0] and not marker.exists():
+        marker.write_text(str(os.getpid()))
+        os.kill(os.getpid(), signal.SIGKILL)
+    return _MAKE_SHARD(job)
+
+
+def test_data_workers_run_on_the_benchmark_executor_and_a_killed_one_is_replaced(tmp_path,
+                                                                                  monkeypatch):
+    """``train``'s data generation runs on :class:`LocalExecutor`: a worker process killed
+    while on a house is replaced, its house generated again, and the shard is the one a single
+    in-process worker makes (a bare process pool would end the run with BrokenProcessPool)."""
+    monkeypatch.setattr(shards, "_make_shard", _killed_once_then_make_shard)
+    paths = _build(tmp_path / "w2", 2)
+    marker = tmp_path / "killed"
+    assert marker.is_file() and int(marker.read_text()) != os.getpid()  # a worker died
+    monkeypatch.setattr(shards, "_make_shard", _MAKE_SHARD)
+    ref = build_shards("oracle_episodes", "eqa", SEEDS[:1], tmp_path / "w1", [0, 3, 1], KWARGS,
+                       workers=1)[0]
+    assert EpisodeSet.load(paths[0]).episodes == EpisodeSet.load(ref).episodes
+    assert paths[0].with_suffix(".frames").read_bytes() == ref.with_suffix(".frames").read_bytes()
+    assert all(len(EpisodeSet.load(p)) == 2 for p in paths)
+    assert not list(paths[0].parent.glob("*.tmp*"))  # it died before writing: nothing half-done
