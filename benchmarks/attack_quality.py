@@ -205,8 +205,10 @@ def main(argv=None) -> int:
     p.add_argument("--jpeg", type=int, default=75, help="JPEG quality of the hard black box")
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--out", required=True, help="folder (results are appended, resumable)")
+    p.add_argument("--merge", metavar="DIR,DIR", help="run nothing: summarise the JSONLs of these "
+                   "folders (e.g. runs of disjoint --houses in parallel) into --out")
     args = p.parse_args(argv)
-    from mjembodied.io import OutputPathError, check_output_dir, write_json
+    from mjembodied.io import OutputPathError, check_output_dir
     try:
         methods = parse_methods(args.methods)
         budgets = [int(e) for e in args.eps.split(",")]
@@ -216,8 +218,11 @@ def main(argv=None) -> int:
     out_dir.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(args.threads)
     jsonl = out_dir / "attack_quality.jsonl"
-    rows = [json.loads(line) for line in jsonl.read_text().splitlines() if line.strip()] \
-        if jsonl.is_file() else []
+    rows = read_rows(jsonl)
+    if args.merge:
+        rows = [r for d in args.merge.split(",") if d.strip()
+                for r in read_rows(Path(d.strip()) / "attack_quality.jsonl", must_exist=True)]
+        return report(rows, args, out_dir, time.perf_counter())
     done = {(r["house"], r["seed"], r["spawn"], r["agent"], r["method"], r["eps_levels"],
              r["steps"]) for r in rows}
     from mjembodied import attacks
@@ -255,6 +260,30 @@ def main(argv=None) -> int:
             with jsonl.open("a") as f:
                 f.write(json.dumps(row) + "\n")
             rows.append(row)
+    return report(rows, args, out_dir, t_start)
+
+
+def read_rows(path: Path, must_exist: bool = False) -> list[dict]:
+    if not path.is_file():
+        if must_exist:
+            raise SystemExit(f"--merge: no {path} (give folders written by this benchmark)")
+        return []
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+
+
+def by_question_type(rows: list[dict]) -> str:
+    """Closed-loop flips per (method, ε, question type)."""
+    cells = {}
+    for r in rows:
+        if r.get("closed") is not None:
+            k = cells.setdefault((r["method"], r["eps_levels"], r.get("question_type")), [0, 0])
+            k[0] += bool(r["closed"])
+            k[1] += 1
+    return "\n".join(f"  {m} {e}/255 {t}: {k}/{n}" for (m, e, t), (k, n) in sorted(cells.items(), key=str))
+
+
+def report(rows: list[dict], args, out_dir: Path, t_start: float) -> int:
+    from mjembodied.io import write_json
     ok_rows = [r for r in rows if "error" not in r and r["spawn"] == args.spawn
                and r["agent"] == args.agent and r["steps"] == args.steps]
     summary = summarise(ok_rows)
@@ -262,6 +291,7 @@ def main(argv=None) -> int:
     print(f"agent {args.agent} + QA, T-{args.spawn}, {args.steps} iterations; flip rates over "
           "correctly answered episodes, Wilson 95 % CI (flipped/n):")
     print(table(summary))
+    print("\nclosed-loop flips by question type:\n" + by_question_type(ok_rows))
     errors = [r for r in rows if "error" in r]
     if errors:
         print(f"\n{len(errors)} attacks raised (see 'error' in the JSONL), e.g. "
