@@ -15,7 +15,8 @@ Houses come from the house store (``mjembodied.houses.path``). Layout of the dat
     dagger_<model>_<round>_<weights digest>-<digest>/  DAgger episodes driven by that model
 
 Every per-house shard has its own seeded generator (:mod:`.shards`), so ``--workers`` changes
-only the speed, never the data.
+only the speed, never the data; so does ``executor`` (``--executor local|ray``: the shard
+workers as local processes or as Ray tasks, on the cluster at ``ray_address`` if given).
 """
 
 from __future__ import annotations
@@ -65,7 +66,8 @@ class Pipeline:
     def __init__(self, data_dir, train_houses: int = 120, val_houses: int = 12, seed: int = 0,
                  pretrain_epochs: int = 20, pretrain_views: int = 30, pretrain_houses: int = 120,
                  view_houses: int = 360,
-                 color: bool = False, workers: int = 1, log=print):
+                 color: bool = False, workers: int = 1, log=print, executor: str = "local",
+                 ray_address: str | None = None):
         self.dir = Path(data_dir)
         self.dir.mkdir(parents=True, exist_ok=True)
         self.n_train, self.n_val, self.seed = train_houses, val_houses, seed
@@ -74,6 +76,7 @@ class Pipeline:
         self.view_houses = view_houses
         self.color = color
         self.workers = max(1, int(workers))
+        self.executor, self.ray_address = executor, ray_address  # where the shard workers run
         self.log = log
 
     # ---- stages ---------------------------------------------------------------------
@@ -141,12 +144,14 @@ class Pipeline:
 
     def _build(self, fn: str, task: str, split: str, name: str, seeds, stream, **kwargs) -> list[Path]:
         return build_shards(fn, task, seeds, self.dir / name, [self.seed, *stream, SPLIT_ID[split]],
-                            kwargs, workers=self.workers, desc=name, version=DATA_VERSION[task])
+                            kwargs, workers=self.workers, desc=name, version=DATA_VERSION[task],
+                            executor=self.executor, address=self.ray_address)
 
     def _load(self, paths, kind: str, last: int | None = None, first: bool = False,
               encoder_state: dict | None = None) -> EpisodeSet:
         state = self.encoder(kind) if encoder_state is None else encoder_state
-        return load_shards(paths, kind, state, workers=self.workers, last=last, first=first)
+        return load_shards(paths, kind, state, workers=self.workers, last=last, first=first,
+                           executor=self.executor, address=self.ray_address)
 
     def episode_shards(self, task: str, split: str, cells: int = 0) -> list[Path]:
         """Per-house shards of oracle episodes of ``task`` on ``split`` houses (frames;

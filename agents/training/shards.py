@@ -7,7 +7,10 @@ generator ``numpy.random.default_rng([*stream, house_seed])``, and cached as
 encoder that has encoded them. So a run over more houses re-uses every finished house, a killed run
 loses only the houses in progress, and the result does not depend on the number of workers. The
 workers are the benchmark's (:mod:`mjembodied.bench.executor`): a worker process that dies is
-replaced and its house generated again.
+replaced and its house generated again. ``executor="ray"`` (``mjembodied train --executor ray``)
+runs the same jobs as Ray tasks, on a local instance or the cluster at ``address``: the workers
+write their files into the folder directly (jobs carry absolute paths), so on a cluster every
+node must see it at the same path (a shared filesystem); the shards are the same either way.
 """
 
 from __future__ import annotations
@@ -117,56 +120,63 @@ def _encode_shard(job: dict) -> str:
     return str(out)
 
 
-def _run(worker, jobs, workers: int, desc: str) -> None:
+def _run(worker, jobs, workers: int, desc: str, executor: str = "local",
+         address: str | None = None) -> None:
     """``worker(job)`` for every job on the benchmark's execution layer
-    (:class:`mjembodied.bench.executor.LocalExecutor`): in this process for one worker or one
-    job, else ``workers`` spawned single-threaded processes. A worker process that dies
+    (:func:`mjembodied.bench.executor.make_executor`). ``executor="local"``
+    (:class:`~mjembodied.bench.executor.LocalExecutor`): in this process for one worker or one
+    job, else ``workers`` spawned single-threaded processes. ``"ray"``: one single-CPU Ray task
+    a job, on the Ray this process already runs, else the cluster at ``address``, else a local
+    instance with ``workers`` CPUs (started and shut down here). A worker process that dies
     (SIGKILL, the OOM killer) is replaced and its house done again (a shard's files are written
     under temporary names, its ``.pt`` last), at most ``executor.RETRIES`` more times; a job's
     own exception ends the run."""
     if not jobs:
         return
-    from mjembodied.bench.executor import LocalExecutor
-    executor = LocalExecutor(workers=max(1, min(int(workers), len(jobs))), threads=1)
+    from mjembodied.bench.executor import make_executor
+    pool = make_executor(executor, max(1, min(int(workers), len(jobs))), 1, address=address)
     bar = tqdm(total=len(jobs), desc=desc, unit="house", leave=False)
     try:
-        for _ in executor.imap(worker, jobs):
+        for _ in pool.imap(worker, jobs):
             bar.update()
     finally:
-        executor.close()
+        pool.close()
         bar.close()
 
 
 def build_shards(fn: str, task: str, seeds, folder, stream, kwargs: dict, workers: int = 1,
-                 desc: str = "", version: int = 1) -> list[Path]:
+                 desc: str = "", version: int = 1, executor: str = "local",
+                 address: str | None = None) -> list[Path]:
     """Shard paths of ``simdata.<fn>(task, [house], cache, rng, **kwargs)`` for the house of
     every seed, generating the missing ones with ``workers`` processes (frames only: features
     are added by :func:`load_shards`). ``stream``: the seed prefix of each house's generator
     (the house seed is appended). The folder name gets a digest of ``stream`` and the plain
     ``kwargs`` (not ``prior`` / ``policy``: the caller names those), so shards made with other
     settings are never mixed in; ``version`` (in the digest) marks a change of what
-    ``simdata.<fn>`` records."""
+    ``simdata.<fn>`` records. ``executor`` / ``address``: where the workers run (:func:`_run`)."""
     folder = Path(folder)
     folder = folder.with_name(f"{folder.name}-{settings_digest(fn, task, stream, kwargs, version)}")
     folder.mkdir(parents=True, exist_ok=True)
     paths = [shard_path(folder, s) for s in seeds]
-    jobs = [{"fn": fn, "task": task, "seed": int(s), "out": str(p), "kwargs": kwargs, "stream": [*stream, int(s)]}
+    jobs = [{"fn": fn, "task": task, "seed": int(s), "out": str(p.absolute()), "kwargs": kwargs,
+             "stream": [*stream, int(s)]}
             for s, p in zip(seeds, paths) if not p.is_file()]
-    _run(_make_shard, jobs, workers, desc or f"{fn} {task}")
+    _run(_make_shard, jobs, workers, desc or f"{fn} {task}", executor, address)
     return paths
 
 
 def load_shards(paths, kind: str, encoder_state: dict, workers: int = 1, last: int | None = None,
-                first: bool = False) -> EpisodeSet:
+                first: bool = False, executor: str = "local", address: str | None = None) -> EpisodeSet:
     """The shards' episodes over concatenated ``kind`` features; shards without ``kind``
     features get them from their frames first (``workers`` processes). ``last=N``: only each
     episode's last N frames (what the answerers read; ``first``: and its first frame), its
     episodes cut to those frames.
-    Feature files are named after a digest of ``encoder_state``."""
+    Feature files are named after a digest of ``encoder_state``. ``executor`` / ``address``:
+    where the workers run (:func:`_run`)."""
     tag = weights_digest(encoder_state)[:8]
-    missing = [{"path": str(p), "kind": kind, "state": encoder_state, "last": last, "tag": tag, "first": first}
+    missing = [{"path": str(Path(p).absolute()), "kind": kind, "state": encoder_state, "last": last, "tag": tag, "first": first}
                for p in paths if not feature_path(p, kind, last, tag, first).is_file()]
-    _run(_encode_shard, missing, workers, f"encode {kind}")
+    _run(_encode_shard, missing, workers, f"encode {kind}", executor, address)
     return concat([EpisodeSet({kind: torch.load(feature_path(p, kind, last, tag, first), map_location="cpu",
                                                 weights_only=True)},
                               _last_rows(EpisodeSet.load(p).episodes, last, first)[1]) for p in paths])

@@ -4,18 +4,23 @@
   mjembodied train qa  --model qa|qa-question-only --out DIR
   mjembodied train qa  --noise-sigma 0.38 | --adversarial [--adv-eps 32 --adv-steps 2] --out DIR
   mjembodied train evr --model evr --out DIR
+  mjembodied train nav --model pacman --executor ray [--ray-address HEAD:6379] --out DIR
 
 Stages, each cached under --data (default DIR/data) and re-used by later runs: a visual
 encoder pre-trained once on class-weighted segmentation + depth + reconstruction + palette
 colour of egocentric views in training houses, then frozen → oracle episodes (and, for
 qa/evr, target views) on training and validation houses (disjoint seeds), one shard per house
-made by --workers processes → per-encoder features of their frames → behaviour cloning with
-optional DAgger rounds and closed-loop RL fine-tuning (navigators; --init fine-tunes a
+made by --workers processes (or Ray tasks, --executor ray) → per-encoder features of their
+frames → behaviour cloning with optional DAgger rounds and closed-loop RL fine-tuning (navigators; --init fine-tunes a
 finished checkpoint) or supervised training (QA / EVR), keeping the epoch best on the
 validation houses. Writes DIR/<model>.pt (a checkpoint
 `mjembodied.agents.load(name, path=...)` reads) and DIR/train.json (arguments, per-epoch
 history, validation figures). A killed run resumes: finished houses are kept, training
-continues from DIR/<model>.resume.pt. Deterministic under --seed.
+continues from DIR/<model>.resume.pt. Deterministic under --seed, whatever --workers and
+--executor are. --executor ray runs the data workers (simulator episodes, feature encoding) as
+Ray tasks on a local Ray instance, or on the cluster at --ray-address: there every node must
+see the --data folder at the same path (a shared filesystem), as the workers write their shard
+files into it directly. Training itself runs in this process.
 
 Robust QA (`train qa --noise-sigma S` → DIR/qa-gt.pt, `--adversarial` → DIR/qa-at.pt):
 fine-tunes the QA checkpoint --init (default the shipped one) on frames of the same oracle
@@ -88,8 +93,21 @@ def add_arguments(parser) -> None:
                              "another initialisation of the same recipe on the same simulator data")
     parser.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1,
-                        help="processes generating simulator data, one house each (default: all cores); "
+                        help="processes generating simulator data, one house each (default: all cores; "
+                             "with --executor ray and no --ray-address: the local Ray instance's CPUs); "
                              "the data does not depend on it")
+    from ..bench.executor import EXECUTORS
+    parser.add_argument("--executor", choices=EXECUTORS, default="local",
+                        help="where the data workers run: local (this machine: --workers processes; "
+                             "default) or ray (Ray tasks: a local Ray instance with --workers CPUs, "
+                             "or the cluster at --ray-address; needs pip install -e \".[ray]\"); "
+                             "the data is the same either way")
+    parser.add_argument("--ray-address", default=None, metavar="ADDR",
+                        help="with --executor ray: the running Ray cluster to use (HOST:PORT from "
+                             "'ray start --head', auto, or ray://HOST:PORT; every node needs "
+                             "mjembodied installed and must see the --data folder at the same path, "
+                             "a shared filesystem: the workers write their shard files there "
+                             "directly); default: start a local Ray instance on this machine (nothing to share)")
 
 
 def outputs(args) -> dict:
@@ -142,6 +160,9 @@ def robust_recipe(args) -> dict | None:
 
 
 def run(args) -> int:
+    if args.ray_address is not None and args.executor != "ray":
+        raise ValueError("--ray-address is for the Ray executor: add --executor ray (or leave "
+                         "--ray-address out to run on this machine)")
     recipe = robust_recipe(args)
     if recipe is not None:
         args.model = "qa"
@@ -156,22 +177,32 @@ def run(args) -> int:
     from ..render import backend
 
     backend.require()  # the data workers render: fail here, once, if no GL backend works
-    torch.set_num_threads(max(1, args.threads))
-    pipe = Pipeline(args.data or f"{args.out}/data", train_houses=args.train_houses,
-                    val_houses=args.val_houses, seed=args.seed,
-                    pretrain_epochs=args.pretrain_epochs, pretrain_views=args.pretrain_views,
-                    pretrain_houses=args.pretrain_houses,
-                    view_houses=args.view_houses, color=not args.plain_encoder, workers=args.workers)
-    if recipe is not None:
-        from ..agents.registry import checkpoint_path
-        from ..agents.training.robust import RobustRecipe, train_robust
-        result = train_robust(pipe, args.init or checkpoint_path("qa"), args.out, RobustRecipe(**recipe),
-                              passes=args.epochs or 1,
-                              seed=args.seed if args.init_seed is None else args.init_seed, log=pipe.log)
-    else:
-        result = pipe.train(args.model, args.out, epochs=args.epochs, dagger_rounds=args.dagger_rounds,
-                            dagger_houses=args.dagger_houses, init_seed=args.init_seed, look_aux=args.look_aux,
-                            crop_starts=args.crop_starts, rl_iterations=args.rl_iterations, init=args.init)
+    ray = None
+    if args.executor == "ray":  # fail fast (no Ray, nothing at --ray-address); one Ray for all stages
+        from ..bench.executor import make_executor
+        ray = make_executor("ray", max(1, args.workers), 1, address=args.ray_address)
+    try:
+        torch.set_num_threads(max(1, args.threads))
+        pipe = Pipeline(args.data or f"{args.out}/data", train_houses=args.train_houses,
+                        val_houses=args.val_houses, seed=args.seed,
+                        pretrain_epochs=args.pretrain_epochs, pretrain_views=args.pretrain_views,
+                        pretrain_houses=args.pretrain_houses,
+                        view_houses=args.view_houses, color=not args.plain_encoder, workers=args.workers,
+                        executor=args.executor, ray_address=args.ray_address)
+        if recipe is not None:
+            from ..agents.registry import checkpoint_path
+            from ..agents.training.robust import RobustRecipe, train_robust
+            result = train_robust(pipe, args.init or checkpoint_path("qa"), args.out, RobustRecipe(**recipe),
+                                  passes=args.epochs or 1,
+                                  seed=args.seed if args.init_seed is None else args.init_seed, log=pipe.log)
+        else:
+            result = pipe.train(args.model, args.out, epochs=args.epochs, dagger_rounds=args.dagger_rounds,
+                                dagger_houses=args.dagger_houses, init_seed=args.init_seed,
+                                look_aux=args.look_aux, crop_starts=args.crop_starts,
+                                rl_iterations=args.rl_iterations, init=args.init)
+    finally:
+        if ray is not None:
+            ray.close()  # shuts down the local Ray instance it started (a cluster is left running)
     result["args"] = {k: v for k, v in vars(args).items() if not k.startswith("_")}
     write_json(f"{args.out}/train.json", result)
     shown = (f"{k}={v:.3f}" if isinstance(v, (int, float)) else f"{k}={v}" for k, v in result["val"].items())

@@ -6,6 +6,7 @@ import signal
 from pathlib import Path
 
 import numpy as np
+import pytest
 import torch
 
 from mjembodied.agents.encoders import build_encoder
@@ -128,3 +129,54 @@ def test_data_workers_run_on_the_benchmark_executor_and_a_killed_one_is_replaced
     assert paths[0].with_suffix(".frames").read_bytes() == ref.with_suffix(".frames").read_bytes()
     assert all(len(EpisodeSet.load(p)) == 2 for p in paths)
     assert not list(paths[0].parent.glob("*.tmp*"))  # it died before writing: nothing half-done
+
+
+@pytest.fixture
+def local_ray():
+    """A local Ray instance (2 CPUs) started and stopped here, as tests/bench/test_ray_executor.py's."""
+    ray = pytest.importorskip("ray")
+    ray.init(num_cpus=2, include_dashboard=False)
+    yield ray
+    ray.shutdown()
+
+
+def test_data_workers_run_as_ray_tasks_and_make_the_local_executors_shards(tmp_path, local_ray):
+    """``train --executor ray``: the shard jobs (and the encoding jobs) as Ray tasks on a local
+    instance give the files the local executor gives, byte for byte, and leave a Ray they did
+    not start running."""
+    local = _build(tmp_path / "local", 1)
+    remote = build_shards("oracle_episodes", "eqa", SEEDS, tmp_path / "ray", [0, 3, 1], KWARGS,
+                          workers=2, executor="ray")
+    assert [p.name for p in remote] == [p.name for p in local]
+    for a, b in zip(local, remote):
+        assert EpisodeSet.load(a).episodes == EpisodeSet.load(b).episodes
+        assert a.with_suffix(".frames").read_bytes() == b.with_suffix(".frames").read_bytes()
+    assert not list(remote[0].parent.glob("*.tmp*"))
+    torch.manual_seed(0)
+    state = build_encoder("eqa_cnn").eval().state_dict()
+    feats = load_shards(local, "eqa_cnn", state, last=2).feats["eqa_cnn"]
+    assert torch.equal(load_shards(remote, "eqa_cnn", state, workers=2, last=2,
+                                   executor="ray").feats["eqa_cnn"], feats)
+    assert local_ray.is_initialized()
+
+
+def test_train_executor_options_are_checked_before_anything_is_written(tmp_path, capsys):
+    from mjembodied.cli import main
+    out = tmp_path / "o"
+    assert main(["train", "nav", "--model", "pacman", "--ray-address", "1.2.3.4:6379",
+                 "--out", str(out)]) == 2
+    assert "--ray-address is for the Ray executor: add --executor ray" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["train", "nav", "--model", "pacman", "--executor", "dask", "--out", str(out)])
+    assert "invalid choice: 'dask' (choose from 'local', 'ray')" in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_train_with_the_ray_executor_fails_fast_on_an_address_nothing_answers(tmp_path, capsys):
+    pytest.importorskip("ray")
+    from mjembodied.cli import main
+    out = tmp_path / "o"
+    assert main(["train", "nav", "--model", "pacman", "--executor", "ray", "--ray-address",
+                 "127.0.0.1:1", "--out", str(out)]) == 2
+    assert "--ray-address 127.0.0.1:1: nothing answers there" in capsys.readouterr().err
+    assert not out.exists()
