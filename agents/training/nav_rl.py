@@ -24,15 +24,14 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
-from concurrent.futures import ProcessPoolExecutor
-from multiprocessing import get_context
 
 import numpy as np
 import torch
 from tqdm import tqdm
 
-from mjembodied.nav.world import SpawnError
+from mjembodied.bench.executor import LocalExecutor
 from mjembodied.io import write_atomic
+from mjembodied.nav.world import SpawnError
 
 from mjembodied.episode import ModelAgent, run_episode
 
@@ -106,8 +105,15 @@ def _house_rollouts(job: dict) -> list[list[dict]]:
     return groups
 
 
-def _worker_init() -> None:
-    torch.set_num_threads(1)
+def _map(pool, jobs: list[dict]) -> list:
+    """``_house_rollouts`` of every job, in job order (the advantages and the PPO batches
+    follow it), on ``pool`` (a LocalExecutor) or in this process when None."""
+    if pool is None:
+        return [_house_rollouts(j) for j in jobs]
+    out = [None] * len(jobs)
+    for spec, res in pool.imap(_house_rollouts, [dict(j, index=k) for k, j in enumerate(jobs)]):
+        out[spec["index"]] = res
+    return out
 
 
 def advantages(groups: list[list[dict]]) -> list[float]:
@@ -192,8 +198,9 @@ def finetune(model, houses, iterations: int, bc_train=None, houses_per_iter: int
         bc = _Batcher(model, bc_train.episodes, bc_train.feats[feature_kind(model)])
         weights = action_weights(bc)
     houses = [str(h) for h in houses]
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"),
-                               initializer=_worker_init) if workers > 1 else None
+    # the benchmark's execution layer; one pool for the whole run, so each worker loads the
+    # answerer once (_WORKER_MODELS), and a worker that dies is replaced and its house re-run
+    pool = LocalExecutor(workers=workers, threads=1, keep_open=True) if workers > 1 else None
     bar = tqdm(range(start, iterations), desc=f"rl {model.config['name']}", unit="iter",
                initial=start, total=iterations, leave=False)
     try:
@@ -205,7 +212,7 @@ def finetune(model, houses, iterations: int, bc_train=None, houses_per_iter: int
             jobs = [{"folder": houses[i], "policy": model, "answerer": answerer, "prior": prior,
                      "stream": [seed, it, int(i)], "starts": STARTS_PER_HOUSE, "group": GROUP,
                      "max_steps": max_steps} for i in picked]
-            results = list(pool.map(_house_rollouts, jobs)) if pool else [_house_rollouts(j) for j in jobs]
+            results = _map(pool, jobs)
             groups = [g for res in results for g in res]
             adv = advantages(groups)
             rollouts = [r for g in groups for r in g]
@@ -235,5 +242,5 @@ def finetune(model, houses, iterations: int, bc_train=None, houses_per_iter: int
     finally:
         bar.close()
         if pool is not None:
-            pool.shutdown()
+            pool.close()
     return history

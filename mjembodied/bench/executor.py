@@ -101,9 +101,11 @@ class LocalExecutor:
     """Sequential (``workers=1``) or a local process pool (``workers > 1``) that rebuilds
     itself when a worker dies and submits the units that were running again; the unit whose
     worker died counts a try (at most ``retries`` more), the others ran beside it and
-    simply start over."""
+    simply start over. ``keep_open=True`` keeps one pool (and what its workers cached) for
+    every ``imap`` call until :meth:`close` — for callers that map a batch at a time."""
 
-    def __init__(self, workers: int = 1, threads: int = 1, retries: int = RETRIES):
+    def __init__(self, workers: int = 1, threads: int = 1, retries: int = RETRIES,
+                 keep_open: bool = False):
         if int(workers) < 1:
             raise ValueError(f"workers must be >= 1, got {workers}")
         if int(retries) < 0:
@@ -111,6 +113,7 @@ class LocalExecutor:
         self.workers = int(workers)
         self.threads = int(threads)
         self.retries = int(retries)
+        self.keep_open = bool(keep_open)  # one pool for every imap call until close()
         self._pool = self._started = None
 
     def imap(self, fn, specs):
@@ -130,7 +133,7 @@ class LocalExecutor:
         try:
             while queue or running:
                 if self._pool is None:
-                    self._open(min(self.workers, len(queue)))
+                    self._open(self.workers if self.keep_open else min(self.workers, len(queue)))
                 while queue and len(running) < self.workers:  # no backlog: a break hits these only
                     i, spec = queue.popleft()
                     running[self._pool.submit(_run_reported, fn, i, spec)] = (i, spec)
@@ -155,7 +158,8 @@ class LocalExecutor:
                         retry.append((i, spec))
                 queue.extendleft(reversed(sorted(retry)))
         finally:
-            self.close()
+            if not self.keep_open or lost:
+                self.close()
         if lost:
             raise lost_error(lost, self.retries + 1, "worker process", done)
 

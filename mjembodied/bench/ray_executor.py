@@ -11,8 +11,9 @@ try is given up (:class:`~.executor.WorkerLostError` once the others have finish
 ``address``: a running cluster (``HOST:PORT`` as printed by ``ray start --head``, ``auto``,
 or ``ray://HOST:PORT``); every node needs this project installed (``pip install -e
 ".[ray]"``) and the houses the units name. None: a local instance with ``workers`` CPUs
-(all of them when None), shut down again by :meth:`close`. A Ray already initialised in
-this process (``ray.init`` by the caller) is used as it is and left running.
+(all of them when None; its workers at the caller's priority, not Ray's default nice 15,
+unless ``RAY_worker_niceness`` is set), shut down again by :meth:`close`. A Ray already
+initialised in this process (``ray.init`` by the caller) is used as it is and left running.
 
 Ray is optional: it is imported when an executor is made, and a missing Ray is an
 :class:`~.executor.ExecutorError` naming the install command.
@@ -21,6 +22,7 @@ Ray is optional: it is imported when an executor is made, and a missing Ray is a
 from __future__ import annotations
 
 import collections
+import os
 import socket
 
 from .executor import RETRIES, ExecutorError, _init_worker, lost_error
@@ -76,6 +78,10 @@ class RayExecutor:
                 ray.init(address=address, include_dashboard=False)
             else:
                 cpus = None if workers is None else int(workers) * self.threads
+                # Ray runs its workers at nice 15 by default: beside any other job they would
+                # get the leftovers, while the local executor's workers run at the caller's
+                # priority. The same priority for both, unless the caller set it.
+                os.environ.setdefault("RAY_worker_niceness", "0")
                 ray.init(num_cpus=cpus, include_dashboard=False)
             self._owns = True
         cpus = int(ray.cluster_resources().get("CPU", 0))

@@ -122,3 +122,19 @@ def test_pipeline_refuses_rl_settings_that_cannot_work(tmp_path):
     with pytest.raises(ValueError, match="holds a 'nav-gru' model"):
         pipe.train("pacman", tmp_path / "out", rl_iterations=1, init=agents.checkpoint_path("nav-gru"))
     assert not any((tmp_path / "data").iterdir())  # refused before any simulator data was made
+
+
+def test_rollouts_on_the_benchmarks_executor_match_the_in_process_ones(folder, monkeypatch):
+    """workers=2: the rollouts run on one kept-open LocalExecutor pool for the whole run, and
+    give the same history and weights as in this process (results are put back in job order)."""
+    monkeypatch.setattr(nav_rl, "STARTS_PER_HOUSE", 1)
+    monkeypatch.setattr(nav_rl, "GROUP", 2)
+    kw = dict(iterations=2, houses_per_iter=2, answerer=None, max_steps=10, epochs=1, seed=5,
+              log=lambda *a: None)
+    local, pooled = agents.load("pacman"), agents.load("pacman")
+    h1 = nav_rl.finetune(local, [folder, folder], workers=1, **kw)
+    h2 = nav_rl.finetune(pooled, [folder, folder], workers=2, **kw)
+    strip = lambda h: [{k: v for k, v in x.items() if k != "seconds"} for x in h]  # noqa: E731
+    assert strip(h1) == strip(h2) and h1[0]["rollouts"] == 4
+    a, b = local.state_dict(), pooled.state_dict()
+    assert all(torch.equal(a[k], b[k]) for k in a)
