@@ -349,9 +349,10 @@ def _adversarial(res) -> list[str]:
     cells = [c for c in _main_cells(res) if c["spawn"] == "all" and c["box"] in ("white", "own")]
     answerers = list(dict.fromkeys(c["answerer"] for c in cells if c["task"] == "eqa"))
     if len(answerers) < 2:
-        return lines + ["Not run: one answerer only. Give `--answerers qa,qa@GT.pt,qa@AT.pt` "
-                        "(checkpoints of `mjembodied train qa`, Gaussian-noise / adversarially "
-                        "trained) with methods clean, gaussian and an attack.", ""]
+        return lines + ["Not run: one answerer only. Give `--answerers qa,qa-gt,qa-at` (the "
+                        "shipped Gaussian-noise / adversarially trained QA models; your own as "
+                        "`qa@PATH.pt` from `mjembodied train qa --noise-sigma | --adversarial`) "
+                        "with methods clean, gaussian and an attack.", ""]
     labels = list(dict.fromkeys(c["label"] for c in cells))
     lines += ["All spawns pooled; white box / black box (own).", "",
               "| answerer | " + " | ".join(labels) + " |", "|---|" + "---|" * len(labels)]
