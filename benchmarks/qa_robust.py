@@ -82,9 +82,9 @@ def load_models(names, checkpoints=()) -> dict:
 
 def noisy(frames: np.ndarray, sigma: float, seed: int) -> torch.Tensor:
     """float32 (5, H, W, 3): uint8 ``frames`` + N(0, sigma) noise (seeded), clipped to [0, 1]."""
+    from mjembodied.agents.training.robust import gaussian_frames
     x = torch.from_numpy(np.ascontiguousarray(frames)).float() / 255.0
-    gen = torch.Generator().manual_seed(int(seed))
-    return (x + sigma * torch.randn(x.shape, generator=gen)).clamp_(0.0, 1.0)
+    return gaussian_frames(x, sigma, torch.Generator().manual_seed(int(seed)))
 
 
 def read_done(path: Path) -> tuple[list, set]:

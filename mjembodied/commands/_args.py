@@ -34,3 +34,26 @@ def positive_float(text: str) -> float:
 
 
 image_size = _int_at_least(8, "at least 8 pixels")
+
+
+def add_executor_arguments(parser, what: str, same: str, cluster_needs: str = "") -> None:
+    """``--executor local|ray`` and ``--ray-address`` (benchmark, train): ``what`` runs there,
+    ``same`` says what is the same either way, ``cluster_needs`` what a cluster's nodes need
+    besides mjembodied. Check them with :func:`check_executor`."""
+    from ..bench.executor import EXECUTORS
+    parser.add_argument("--executor", choices=EXECUTORS, default="local",
+                        help=f"where {what} run: local (this machine: --workers processes; default) "
+                             "or ray (Ray tasks: a local Ray instance with --workers CPUs, or the "
+                             "cluster at --ray-address; needs pip install -e \".[ray]\"); " + same)
+    parser.add_argument("--ray-address", default=None, metavar="ADDR",
+                        help="with --executor ray: the running Ray cluster to use (HOST:PORT from "
+                             "'ray start --head', auto, or ray://HOST:PORT; every node needs "
+                             f"mjembodied installed{cluster_needs}); default: start a local Ray "
+                             "instance on this machine")
+
+
+def check_executor(args) -> None:
+    """ValueError for ``--ray-address`` without ``--executor ray``."""
+    if args.ray_address is not None and args.executor != "ray":
+        raise ValueError("--ray-address is for the Ray executor: add --executor ray (or leave "
+                         "--ray-address out to run on this machine)")

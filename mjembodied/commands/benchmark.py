@@ -26,7 +26,8 @@ from __future__ import annotations
 
 import argparse
 
-from ._args import image_size, nonnegative_int, positive_int
+from ._args import (add_executor_arguments, check_executor, image_size, nonnegative_int,
+                    positive_int)
 
 NAME = "benchmark"
 HELP = "attacks x agents x spawns: white vs black box transfer, results.jsonl and report.md"
@@ -66,7 +67,6 @@ def _param(text: str):
 
 
 def add_arguments(parser) -> None:
-    from ..bench.executor import EXECUTORS
     from ..bench.presets import PRESETS
     g = parser.add_argument_group("what to run")
     g.add_argument("--preset", choices=sorted(PRESETS), default=None,
@@ -117,15 +117,7 @@ def add_arguments(parser) -> None:
                         "else 1)")
     r.add_argument("--threads", type=positive_int, default=1,
                    help="torch threads per worker (default 1)")
-    r.add_argument("--executor", choices=EXECUTORS, default="local",
-                   help="where the units run: local (this machine: --workers processes; "
-                        "default) or ray (Ray tasks: a local Ray instance with --workers CPUs, "
-                        "or the cluster at --ray-address; needs pip install -e \".[ray]\"); "
-                        "rows go to DIR/results.jsonl either way, resumably")
-    r.add_argument("--ray-address", default=None, metavar="ADDR",
-                   help="with --executor ray: the running Ray cluster to use (HOST:PORT from "
-                        "'ray start --head', auto, or ray://HOST:PORT; every node needs "
-                        "mjembodied installed); default: start a local instance")
+    add_executor_arguments(r, "the units", "rows go to DIR/results.jsonl either way, resumably")
     r.add_argument("--estimate", action="store_true",
                    help="print the unit count and estimated run time; run nothing")
     r.add_argument("--costs", default=None,
@@ -219,9 +211,7 @@ def run(args) -> int:
     from ..bench import all_units, make_executor, run_benchmark
     from ..bench.runner import finish
 
-    if args.ray_address is not None and args.executor != "ray":
-        raise ValueError("--ray-address is for the Ray executor: add --executor ray (or leave "
-                         "--ray-address out to run on this machine)")
+    check_executor(args)
     out = Path(args.out)
     command = "mjembodied benchmark " + " ".join(sys.argv[2:]) if len(sys.argv) > 2 else None
     if args.report_only:

@@ -32,6 +32,8 @@ from __future__ import annotations
 
 import os
 
+from ._args import add_executor_arguments, check_executor
+
 NAME = "train"
 HELP = "train a navigator (PACMAN, NAV-GRU, NAV-React, VIS-VGG), the QA or the EVR model"
 
@@ -96,18 +98,9 @@ def add_arguments(parser) -> None:
                         help="processes generating simulator data, one house each (default: all cores; "
                              "with --executor ray and no --ray-address: the local Ray instance's CPUs); "
                              "the data does not depend on it")
-    from ..bench.executor import EXECUTORS
-    parser.add_argument("--executor", choices=EXECUTORS, default="local",
-                        help="where the data workers run: local (this machine: --workers processes; "
-                             "default) or ray (Ray tasks: a local Ray instance with --workers CPUs, "
-                             "or the cluster at --ray-address; needs pip install -e \".[ray]\"); "
-                             "the data is the same either way")
-    parser.add_argument("--ray-address", default=None, metavar="ADDR",
-                        help="with --executor ray: the running Ray cluster to use (HOST:PORT from "
-                             "'ray start --head', auto, or ray://HOST:PORT; every node needs "
-                             "mjembodied installed and must see the --data folder at the same path, "
-                             "a shared filesystem: the workers write their shard files there "
-                             "directly); default: start a local Ray instance on this machine (nothing to share)")
+    add_executor_arguments(parser, "the data workers", "the data is the same either way",
+                           " and must see the --data folder at the same path, a shared filesystem: "
+                           "the workers write their shard files there directly")
 
 
 def outputs(args) -> dict:
@@ -160,9 +153,7 @@ def robust_recipe(args) -> dict | None:
 
 
 def run(args) -> int:
-    if args.ray_address is not None and args.executor != "ray":
-        raise ValueError("--ray-address is for the Ray executor: add --executor ray (or leave "
-                         "--ray-address out to run on this machine)")
+    check_executor(args)
     recipe = robust_recipe(args)
     if recipe is not None:
         args.model = "qa"
@@ -177,10 +168,10 @@ def run(args) -> int:
     from ..render import backend
 
     backend.require()  # the data workers render: fail here, once, if no GL backend works
-    ray = None
+    ray_executor = None
     if args.executor == "ray":  # fail fast (no Ray, nothing at --ray-address); one Ray for all stages
         from ..bench.executor import make_executor
-        ray = make_executor("ray", max(1, args.workers), 1, address=args.ray_address)
+        ray_executor = make_executor("ray", max(1, args.workers), 1, address=args.ray_address)
     try:
         torch.set_num_threads(max(1, args.threads))
         pipe = Pipeline(args.data or f"{args.out}/data", train_houses=args.train_houses,
@@ -201,8 +192,8 @@ def run(args) -> int:
                                 look_aux=args.look_aux, crop_starts=args.crop_starts,
                                 rl_iterations=args.rl_iterations, init=args.init)
     finally:
-        if ray is not None:
-            ray.close()  # shuts down the local Ray instance it started (a cluster is left running)
+        if ray_executor is not None:
+            ray_executor.close()  # shuts down the local Ray instance it started (a cluster is left running)
     result["args"] = {k: v for k, v in vars(args).items() if not k.startswith("_")}
     write_json(f"{args.out}/train.json", result)
     shown = (f"{k}={v:.3f}" if isinstance(v, (int, float)) else f"{k}={v}" for k, v in result["val"].items())
