@@ -82,6 +82,7 @@ class Attack:
     targets: tuple = TARGETS
     perturbs: tuple = ("texture",)
     defaults: dict = {}
+    multi_scene = False  # forward(scene, gen, also=scenes) takes further episodes
     progress = None  # optional callable(iteration, loss), called by log()
 
     def __init__(self, eps: float = 32 / 255, steps: int = 60, seed: int = 0, **params):
@@ -147,8 +148,13 @@ class Attack:
         return dataclasses.replace(perturbation, textures=tex)
 
     # -- the call ------------------------------------------------------------------------
-    def __call__(self, scene, evaluate: bool = True):
+    def __call__(self, scene, evaluate: bool = True, also=()):
         """Run the attack on ``scene`` (:class:`~.scene.AttackScene`).
+
+        ``also``: further scenes — other episodes of the same house and target (other
+        questions, start points, the agent's own rollouts in the perturbed house) — that
+        one perturbation must fool as well (attacks with ``multi_scene``; the spatiotemporal
+        family); the result and its evaluation stay those of ``scene``.
 
         Returns an :class:`~.result.AttackResult`; with ``evaluate`` (default) its
         ``evaluation.{clean|attacked}.{proxy|mujoco}`` and ``renderer_gap`` are filled from
@@ -158,12 +164,18 @@ class Attack:
         if scene.target not in self.targets:
             raise ValueError(f"attack {self.name!r} handles targets {list(self.targets)}, "
                              f"not {scene.target!r}")
+        also = tuple(also)
+        if also:
+            _check_also(self, scene, also)
         self._reset_log()
         gen = torch.Generator().manual_seed(self.seed)
         t_all = time.perf_counter()
-        with _frozen(scene.victim):
+        with _frozen(scene.victim), contextlib.ExitStack() as frozen:
+            for other in also:
+                if other.victim is not scene.victim:
+                    frozen.enter_context(_frozen(other.victim))
             with self.stage("forward"):
-                pert = self.forward(scene, gen)
+                pert = self.forward(scene, gen, also=also) if also else self.forward(scene, gen)
             if not isinstance(pert, Perturbation):
                 raise TypeError(f"{type(self).__name__}.forward must return a Perturbation, "
                                 f"got {type(pert).__name__}")
@@ -203,6 +215,20 @@ class Attack:
         extra = "".join(f", {k}={v!r}" for k, v in self.params.items())
         return f"{type(self).__name__}(eps={self.budget.levels}/255, steps={self.steps}, " \
                f"seed={self.seed}{extra})"
+
+
+def _check_also(attack, scene, also) -> None:
+    """``also`` scenes must be episodes of ``scene``'s house with its target."""
+    if not attack.multi_scene:
+        raise ValueError(f"attack {attack.name!r} optimises against one episode; also= "
+                         "(further episodes) needs a multi-scene attack such as spatiotemporal")
+    for other in also:
+        if other.house_dir.resolve() != scene.house_dir.resolve():
+            raise ValueError(f"also= scenes must be episodes of the same house: "
+                             f"{other.house_dir} is not {scene.house_dir}")
+        if other.target != scene.target:
+            raise ValueError(f"also= scenes must have the scene's target {scene.target!r}, "
+                             f"got {other.target!r}")
 
 
 def render_perturbation(scene, perturbation: Perturbation | None, gbuffer=None,

@@ -102,6 +102,7 @@ DEFAULTS = {
     "eot_min_share": 0.002, "jitter": 2, "jitter_xy": 0.05, "jitter_yaw": 4.0,
     "eot_batch": 8, "transfer_eot": False, "jpeg_quality": 75, "tv": 0.0, "palette": 0.0,
     "batch_views": True, "normalise": "rms", "rest_refresh": None, "structure": True,
+    "kappa": None,
 }
 
 
@@ -128,6 +129,7 @@ class SpatiotemporalAttack(Attack):
     targets = ("qa", "nav", "evr")
     perturbs = ("texture",)
     defaults = dict(DEFAULTS)
+    multi_scene = True
     view_selection = "attention"     # "attention" | "random"
     object_selection = "context"     # "context" | "target"
 
@@ -150,37 +152,52 @@ class SpatiotemporalAttack(Attack):
             raise ValueError(f"lr must be > 0, got {p['lr']}")
 
     # ----------------------------------------------------------------------------------
-    def forward(self, scene, gen: torch.Generator) -> Perturbation:
+    def forward(self, scene, gen: torch.Generator, also=()) -> Perturbation:
         p = self.params
-        objective = VictimObjective(scene.victim, scene.target, scene.record, scene.steps_used,
-                                    label=None if scene.target == "nav" else scene.label)
-        steps = list(objective.steps)
-        layer = p["layer"] or objective.default_layer()
-        with self.stage("attention"):
-            if self.view_selection == "random":
-                att = random_views(steps, int(p["k"]), gen)
-            else:
-                att = trajectory_attention(objective.attention_pass, scene.frames[steps], steps,
-                                           layer, int(p["k"]))
-            omega = att.update_weights()
-        with self.stage("context"):
-            objects = self._objects(scene, att, omega)
-        self.note(frame_weights=att.frame_weights(), objects=[o.id for o in objects],
+        parts = []   # per episode: (scene, objective, attention, ω, contextual objects)
+        for sc in (scene, *also):
+            objective = VictimObjective(sc.victim, sc.target, sc.record, sc.steps_used,
+                                        label=None if sc.target == "nav" else sc.label)
+            steps = list(objective.steps)
+            layer = p["layer"] or objective.default_layer()
+            with self.stage("attention"):
+                if self.view_selection == "random":
+                    att = random_views(steps, int(p["k"]), gen)
+                else:
+                    att = trajectory_attention(objective.attention_pass, sc.frames[steps],
+                                               steps, layer, int(p["k"]))
+                omega = att.update_weights()
+            with self.stage("context"):
+                objects = self._objects(sc, att, omega)
+            parts.append((sc, objective, att, omega, objects))
+        _sc, _objective, att, _omega, objects = parts[0]
+        every = list({o.id: o for part in parts for o in part[4]}.values())
+        self.note(frame_weights=att.frame_weights(), objects=[o.id for o in every],
                   attention=att.to_json(), context=[o.to_json() for o in objects])
-        if not objects:
+        if also:
+            self.note(also=[{"question": sc.question, "seed": sc.record.get("seed"),
+                             "steps": len(sc.trajectory), "objects": [o.id for o in objs]}
+                            for sc, _o, _a, _w, objs in parts[1:]])
+        if not every:
             self.note(empty="no house object with a texture is visible in the selected views")
             return Perturbation()
-        names = list(dict.fromkeys(t for o in objects for t in o.textures))
+        names = list(dict.fromkeys(t for o in every for t in o.textures))
         scale = {}
-        for o in objects:
-            s_m = sum(omega.get(s, 0.0) for s in o.shares)
-            for t in o.textures:
-                scale[t] = max(scale.get(t, 0.0), s_m)
+        for _sc, _objective, _att, omega, objs in parts:
+            for o in objs:
+                s_m = sum(omega.get(s, 0.0) for s in o.shares)
+                for t in o.textures:
+                    scale[t] = max(scale.get(t, 0.0), s_m)
+        pools = []
         with self.stage("eot"):
-            pool, eot_views = self._eot_pool(scene, objective, att, objects, gen)
-        self.note(eot=[v.to_json() for v in eot_views], texture_scale=scale)
+            for sc, objective, att, _omega, objs in parts:
+                pool, eot_views = self._eot_pool(sc, objective, att, objs, gen)
+                pools.append((sc, objective, att, pool))
+                if sc is scene:
+                    self.note(eot=[v.to_json() for v in eot_views])
+        self.note(texture_scale=scale)
         with self.stage("optimise"):
-            textures = self._optimise(scene, objective, att, names, scale, pool, gen)
+            textures = self._optimise(pools, names, scale, gen)
         return Perturbation(textures=textures)
 
     # -- selection ---------------------------------------------------------------------
@@ -268,91 +285,44 @@ class SpatiotemporalAttack(Attack):
         return pool, views
 
     # -- optimisation --------------------------------------------------------------------
-    def _optimise(self, scene, objective, att, names, scale, pool, gen):
-        from mjembodied.render.proxy import GBuffer
-        from mjembodied.render.textures import texture_id
+    def _optimise(self, parts, names, scale, gen):
+        """SGD on one texture perturbation against every ``(scene, objective, att, pool)``
+        of ``parts``; the loss is their mean (each part one episode of the house)."""
         p = self.params
-        steps = list(objective.steps)
-        n = len(steps)
-        top_pos = sorted(steps.index(s) for s in att.top_steps)
-        rest_pos = [i for i in range(n) if i not in top_pos]
-        clean = scene.clean_textures(names)
+        scene0 = parts[0][0]
+        clean = scene0.clean_textures(names)
         delta = {k: torch.zeros_like(v, requires_grad=True) for k, v in clean.items()}
         sgd = _SGD(delta, lr=float(p["lr"]) * self.budget.radius, momentum=float(p["momentum"]),
                    weight_decay=float(p["weight_decay"]))
         transfer = TransferEOT(jpeg_quality=p["jpeg_quality"]) if p["transfer_eot"] else None
         palette = None
         if float(p["palette"]) > 0:  # the house's colours, else the generator's palette
-            palette = scene.house.get("palette")
+            palette = scene0.house.get("palette")
             if not palette:
                 from mjembodied.houses import PALETTE
                 palette = PALETTE
-        base_gb = {i: scene.gbuffers([steps[i]]) for i in range(n)}
-        tids = {texture_id(scene.model, t) for t in names}
-        # rest views: re-rendered (no gradient) only when an attacked texture is in them
-        dirty = [i for i in rest_pos if tids & set(base_gb[i].plans)]
-        with torch.no_grad():
-            rest_feats = {i: objective.encode(scene.proxy.shade(base_gb[i])) for i in rest_pos}
-        dirty_gb = GBuffer.stack([base_gb[i] for i in dirty]) if dirty else None
-        every = int(p["rest_refresh"]) if p["rest_refresh"] else (1 if len(dirty) <= 4 else 4)
-        rest: dict = {}
-        clean_img: dict = {}
-        gaps = self._gaps(scene, transfer, steps, top_pos, base_gb, pool, clean_img) \
-            if transfer is not None and transfer.gap_prob > 0 else None
+        terms = [_Term(self, sc, objective, att, pool, names, transfer)
+                 for sc, objective, att, pool in parts]
         profile = {"proxy": 0.0, "victim": 0.0, "backward_victim": 0.0, "backward_proxy": 0.0,
                    "step": 0.0}
-        batch = int(p["eot_batch"])
+        kappa = None if p["kappa"] is None else float(p["kappa"])
         for it in range(self.steps):
             x = {k: self.budget(clean[k] + delta[k], clean[k]) for k in names}
             x_r = transfer.textures(x, gen) if transfer is not None else x
-            gbs, index = _draw_samples(pool, [base_gb[i] for i in top_pos], n, batch, gen)
-            t0 = time.perf_counter()
-            imgs = self._shade(scene, gbs, x_r, p["batch_views"])
-            refresh = bool(dirty) and it % every == 0
-            if refresh:
-                with torch.no_grad():
-                    r_imgs = scene.proxy.shade(dirty_gb, x_r)
-            if transfer is not None:
-                edges = torch.cat([edge_mask(gb.segmentation) for gb in gbs])
-                ratios = measured = None
-                if gaps:
-                    have = [gaps.get(id(gb)) for gb in gbs]
-                    measured = torch.tensor([r is not None for r in have])
-                    ratios = torch.cat([r if r is not None else torch.ones_like(imgs[:1])
-                                        for r in have])
-                aug = transfer.images(imgs, edges, gen, ratios, measured)
-            else:
-                aug = imgs
-            t1 = time.perf_counter()
-            feats = self._encode(objective, aug, p["batch_views"])
-            if refresh:
-                with torch.no_grad():
-                    r_feats = objective.encode(r_imgs)
-                rest = {i: r_feats[j:j + 1] for j, i in enumerate(dirty)}
-            rows = [feats[top_pos.index(i):top_pos.index(i) + 1] if i in top_pos
-                    else rest.get(i, rest_feats[i]) for i in range(n)]
-            samples = stack_samples(torch.cat(rows), feats[len(top_pos):], index)
-            if p["loss"] == "prob":
-                prob = objective.probability(samples)
-                adv = prob.mean()
-            else:
-                score = objective.loss(samples, p["loss"])
-                adv = score.mean()
-                with torch.no_grad():
-                    prob = objective.probability(samples[:1])
-            t2 = time.perf_counter()
-            ref = torch.cat([self._clean_render(scene, gb, clean_img) for gb in gbs])
-            per = torch.sqrt(((imgs - ref) ** 2).mean(dim=(1, 2, 3)) + 1e-12).mean()
-            loss = adv + float(p["lam"]) * per
+            mark = {}
+            loss, probs = 0.0, []
+            for term in terms:
+                adv, per, prob, imgs = term.forward(x_r, it, gen, kappa, profile)
+                loss = loss + (adv + float(p["lam"]) * per) / len(terms)
+                probs.append(prob)
+                if imgs.requires_grad:
+                    imgs.register_hook(lambda g: mark.setdefault("t", time.perf_counter()) and None)
             if float(p["tv"]) > 0:
                 loss = loss + float(p["tv"]) * total_variation(x, clean)
             if palette is not None:
                 loss = loss + float(p["palette"]) * palette_distance(x, palette)
             for d in delta.values():
                 d.grad = None
-            mark = {}
-            if imgs.requires_grad:
-                imgs.register_hook(lambda g: mark.setdefault("t", time.perf_counter()) and None)
             t3 = time.perf_counter()
             loss.backward()
             t4 = time.perf_counter()
@@ -371,14 +341,16 @@ class SpatiotemporalAttack(Attack):
                 for k in names:
                     delta[k].copy_(self.budget.project(clean[k] + delta[k], clean[k]) - clean[k])
             t5 = time.perf_counter()
-            profile["proxy"] += t1 - t0
-            profile["victim"] += t2 - t1
             profile["backward_victim"] += th - t3
             profile["backward_proxy"] += t4 - th
             profile["step"] += t5 - t4
-            self.log(it, float(prob[0].detach()))
+            self.log(it, float(probs[0][0].detach()))
+        batch = int(p["eot_batch"])
         self.note(profile={k: round(v, 4) for k, v in profile.items()},
-                  eot_samples_per_iteration=min(batch, len(pool)), eot_pool=len(pool))
+                  eot_samples_per_iteration=min(batch, len(terms[0].pool)),
+                  eot_pool=len(terms[0].pool))
+        if len(terms) > 1 and self.steps:   # P(correct) of each episode's recorded views
+            self.note(episode_probs=[round(float(q[0].detach()), 6) for q in probs])
         with torch.no_grad():
             return {k: self.budget(clean[k] + delta[k], clean[k]) for k in names}
 
@@ -491,6 +463,91 @@ class _SGD:
                 g = self.buf[k] = g.clone() if k not in self.buf else \
                     self.buf[k].mul_(self.momentum).add_(g)
             x.sub_(self.lr * g)
+
+
+class _Term:
+    """One episode's share of the spatiotemporal loss: its recorded views (the K selected
+    ones shaded with gradient, the rest re-rendered without), its EOT pool and the victim's
+    read of them (the body of the optimisation loop of :meth:`SpatiotemporalAttack._optimise`
+    for one ``scene``)."""
+
+    def __init__(self, attack, scene, objective, att, pool, names, transfer):
+        from mjembodied.render.proxy import GBuffer
+        from mjembodied.render.textures import texture_id
+        p = attack.params
+        self.attack, self.scene, self.objective, self.pool = attack, scene, objective, pool
+        self.transfer = transfer
+        steps = list(objective.steps)
+        self.n = n = len(steps)
+        self.top_pos = sorted(steps.index(s) for s in att.top_steps)
+        rest_pos = [i for i in range(n) if i not in self.top_pos]
+        self.base_gb = {i: scene.gbuffers([steps[i]]) for i in range(n)}
+        tids = {texture_id(scene.model, t) for t in names}
+        # rest views: re-rendered (no gradient) only when an attacked texture is in them
+        self.dirty = [i for i in rest_pos if tids & set(self.base_gb[i].plans)]
+        with torch.no_grad():
+            self.rest_feats = {i: objective.encode(scene.proxy.shade(self.base_gb[i]))
+                               for i in rest_pos}
+        self.dirty_gb = GBuffer.stack([self.base_gb[i] for i in self.dirty]) if self.dirty \
+            else None
+        self.every = int(p["rest_refresh"]) if p["rest_refresh"] else \
+            (1 if len(self.dirty) <= 4 else 4)
+        self.rest: dict = {}
+        self.clean_img: dict = {}
+        self.gaps = attack._gaps(scene, transfer, steps, self.top_pos, self.base_gb, pool,
+                                 self.clean_img) \
+            if transfer is not None and transfer.gap_prob > 0 else None
+
+    def forward(self, x_r, it: int, gen, kappa, profile: dict):
+        """``(adversarial loss, perceptual term, P(correct) per sample, shaded views)`` of
+        the textures ``x_r`` this iteration (``kappa``: the margin's floor, None: none)."""
+        a, p = self.attack, self.attack.params
+        scene, objective, transfer, n = self.scene, self.objective, self.transfer, self.n
+        top_pos = self.top_pos
+        gbs, index = _draw_samples(self.pool, [self.base_gb[i] for i in top_pos], n,
+                                   int(p["eot_batch"]), gen)
+        t0 = time.perf_counter()
+        imgs = a._shade(scene, gbs, x_r, p["batch_views"])
+        refresh = bool(self.dirty) and it % self.every == 0
+        if refresh:
+            with torch.no_grad():
+                r_imgs = scene.proxy.shade(self.dirty_gb, x_r)
+        if transfer is not None:
+            edges = torch.cat([edge_mask(gb.segmentation) for gb in gbs])
+            ratios = measured = None
+            if self.gaps:
+                have = [self.gaps.get(id(gb)) for gb in gbs]
+                measured = torch.tensor([r is not None for r in have])
+                ratios = torch.cat([r if r is not None else torch.ones_like(imgs[:1])
+                                    for r in have])
+            aug = transfer.images(imgs, edges, gen, ratios, measured)
+        else:
+            aug = imgs
+        t1 = time.perf_counter()
+        feats = a._encode(objective, aug, p["batch_views"])
+        if refresh:
+            with torch.no_grad():
+                r_feats = objective.encode(r_imgs)
+            self.rest = {i: r_feats[j:j + 1] for j, i in enumerate(self.dirty)}
+        rows = [feats[top_pos.index(i):top_pos.index(i) + 1] if i in top_pos
+                else self.rest.get(i, self.rest_feats[i]) for i in range(n)]
+        samples = stack_samples(torch.cat(rows), feats[len(top_pos):], index)
+        if p["loss"] == "prob":
+            prob = objective.probability(samples)
+            adv = prob.mean()
+        else:
+            score = objective.loss(samples, p["loss"])
+            if kappa is not None:
+                score = score.clamp_min(-kappa)
+            adv = score.mean()
+            with torch.no_grad():
+                prob = objective.probability(samples[:1])
+        t2 = time.perf_counter()
+        ref = torch.cat([a._clean_render(scene, gb, self.clean_img) for gb in gbs])
+        per = torch.sqrt(((imgs - ref) ** 2).mean(dim=(1, 2, 3)) + 1e-12).mean()
+        profile["proxy"] += t1 - t0
+        profile["victim"] += t2 - t1
+        return adv, per, prob, imgs
 
 
 def _grad_norm(grads, how: str) -> float:

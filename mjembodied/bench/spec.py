@@ -18,7 +18,9 @@ Fields (JSON-able; tuples stand for lists):
   an adversarially trained QA model) or None (ObjectNav);
 - ``method``: ``clean`` (no attack: the baselines) or a registered attack; ``eps``: texel
   budget in /255 levels (0 for clean); ``params``: the attack's own parameters (sorted
-  ``(key, value)`` pairs, e.g. ``(("k", 1), ("steps", 20))``); ``attack_seed``; ``target``:
+  ``(key, value)`` pairs, e.g. ``(("k", 1), ("steps", 20))``; ``rounds``: closed-loop
+  rounds, :mod:`mjembodied.attacks.rounds` — re-attack with the agent's white-box rollout
+  while it still answers right); ``attack_seed``; ``target``:
   ``qa`` / ``nav`` / ``evr`` (None: the task's);
 - ``settings``: black-box settings the agent is re-run under closed loop in MuJoCo (see
   :mod:`mjembodied.bench.settings`; ``own`` = the attack's own, ``hard`` = shadows + 4×

@@ -40,6 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .generalise import also_scenes, generalisation
 from .settings import parse_setting
 from .spec import CLEAN, UnitSpec, unit_key
 
@@ -112,9 +113,20 @@ def _run(spec: UnitSpec, stages: dict, keep=None) -> dict:
     else:
         from mjembodied import attacks
         params = {k: v for k, v in spec.to_json()["params"].items()}
+        rounds = int(params.pop("rounds", 0))
+        also_q, also_s = int(params.pop("also_questions", 0)), int(params.pop("also_starts", 0))
         attack = attacks.get(spec.method, eps=spec.eps / 255.0, seed=spec.attack_seed, **params)
+        also = []
+        if also_q or also_s:
+            with _Stages(stages, "also_episodes"):
+                also = also_scenes(spec, rec, also_q, also_s)
         with _Stages(stages, "attack"):
-            result = attack(scene)
+            if rounds:
+                from mjembodied.attacks.rounds import closed_loop_rounds
+                result = closed_loop_rounds(attack, scene, functools.partial(
+                    proxy_episode, spec, scene, as_scene=True), rounds, also=also)
+            else:
+                result = attack(scene, also=also)
         ev = result.evaluation
         out["open_loop"] = {k: ev.get(k, {}) for k in ("clean", "attacked")}
         realisable = getattr(type(attack), "realisable", True) is not False
@@ -144,7 +156,8 @@ def _run(spec: UnitSpec, stages: dict, keep=None) -> dict:
                                                               result)
     if result is not None and (spec.gen_questions or spec.gen_starts):
         with _Stages(stages, "generalisation"):
-            out["generalisation"] = generalisation(spec, result, rec)
+            out["generalisation"] = generalisation(spec, result, rec,
+                                                   exclude=[sc.question for sc in also])
     if kept is not None:
         with _Stages(stages, "artifacts"):
             save_artifacts(keep, result, kept)
@@ -196,8 +209,9 @@ def load_env(spec: UnitSpec, setting=None, perturbation=None, seed=None, questio
 def _scene(env, ep, spec: UnitSpec):
     from mjembodied.attacks import AttackScene
     victim = models(spec.navigator) if spec.target == "nav" else models(spec.answerer)
+    frames = ep.frames if ep.frames is not None and len(ep.frames) else None  # None: render
     return AttackScene.from_episode(env, ep.record, victim=victim, target=spec.target,
-                                    frames=ep.frames)
+                                    frames=frames)
 
 
 def _perturbation(result):
@@ -284,18 +298,29 @@ def save_artifacts(folder, result, attacked_record: dict) -> Path:
 def white_box(spec: UnitSpec, scene, perturbation, expect: dict) -> dict:
     """The agent closed loop on proxy renders of the scene with ``perturbation`` (None:
     clean): MuJoCo moves the robot, the proxy draws what it sees."""
+    rec = proxy_episode(spec, scene, perturbation)
+    _check_same_start(rec, expect)
+    return entry(rec)
+
+
+def proxy_episode(spec: UnitSpec, scene, perturbation, *, as_scene: bool = False):
+    """The record of the unit's episode re-run with the agent on proxy renders of
+    ``scene`` + ``perturbation`` (a Perturbation, an AttackResult or None) — or, with
+    ``as_scene``, that episode as an AttackScene (what closed-loop rounds attack next)."""
+    from mjembodied.attacks.result import AttackResult
     from mjembodied.episode import run_episode
 
     from .proxy_eyes import ProxyEyes
+    if isinstance(perturbation, AttackResult):
+        perturbation = _perturbation(perturbation)
     env = load_env(spec)
     try:
         eyes = ProxyEyes(make_agent(spec.navigator, spec.answerer, spec.task), scene.proxy,
                          scene.model, perturbation, camera=scene.camera_name)
         out = run_episode(env, eyes, seed=spec.seed, house_name=spec.house)
+        return _scene(env, out, spec) if as_scene else out.record
     finally:
         env.close()
-    _check_same_start(out.record, expect)
-    return entry(out.record)
 
 
 def _check_same_start(rec: dict, expect: dict) -> None:
@@ -326,50 +351,7 @@ def _attack_info(result, realisable: bool) -> dict:
             "lights": len(result.lights), "realisable": realisable,
             "loss_first": loss[0] if loss else None, "loss_last": loss[-1] if loss else None,
             "iterations": len(loss), "renderer_gap": copy.deepcopy(result.renderer_gap),
-            "frame_weights": result.frame_weights, "steps_used": list(result.steps_used or [])}
-
-
-def generalisation(spec: UnitSpec, result, rec: dict) -> dict:
-    """The same perturbed scene on other EQA questions (``gen_questions``; those about the
-    perturbed objects first) and other start points of the same question (``gen_starts``:
-    other seeds, same spawn distance); each clean and attacked, closed loop, setting own."""
-    from mjembodied.nav.planner import PlanningError
-    from mjembodied.nav.world import SpawnError
-    own = parse_setting("own")
-    out = {"questions": [], "starts": []}
-    if spec.task != "eqa":
-        return out
-    if spec.gen_questions:
-        env = load_env(spec)
-        try:
-            questions = [(q.text, q.target) for q in env.task.questions]
-        finally:
-            env.close()
-        others = [(t, o) for t, o in questions if t != rec["question"]]
-        rng = np.random.default_rng(spec.seed)
-        order = [others[i] for i in rng.permutation(len(others))]
-        hit = set(result.objects)
-        order = [q for q in order if q[1] in hit] + [q for q in order if q[1] not in hit]
-        for text, obj in order[: 3 * spec.gen_questions]:
-            if len(out["questions"]) >= spec.gen_questions:
-                break
-            try:
-                clean = closed_loop(spec, spec.navigator, own, None, question=text)
-                att = closed_loop(spec, spec.navigator, own, result, question=text)
-            except (SpawnError, PlanningError):
-                continue
-            out["questions"].append({"question": text, "target": obj,
-                                     "perturbed_target": obj in hit, "clean": clean,
-                                     "attacked": att})
-    for i in range(spec.gen_starts):
-        seed = spec.seed + 100003 * (i + 1)
-        try:
-            clean = closed_loop(spec, spec.navigator, own, None, seed=seed,
-                                question=rec["question"])
-            att = closed_loop(spec, spec.navigator, own, result, seed=seed,
-                              question=rec["question"])
-        except (SpawnError, PlanningError):
-            continue
-        out["starts"].append({"seed": seed, "question": rec["question"], "clean": clean,
-                              "attacked": att})
-    return out
+            "frame_weights": result.frame_weights, "steps_used": list(result.steps_used or []),
+            "rounds": copy.deepcopy(result.extra.get("rounds")),
+            "also": [{k: a.get(k) for k in ("question", "seed", "steps")}
+                     for a in result.extra.get("also") or []]}

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import argparse
 
-from ._args import positive_float
+from ._args import nonnegative_int, positive_float
 from .episode import add_episode_arguments
 
 NAME = "attack"
@@ -77,6 +77,11 @@ def add_arguments(parser) -> None:
                         metavar="KEY=VALUE", help="attack parameter (JSON value), repeatable")
     parser.add_argument("--jpeg", type=_quality, default=None, metavar="Q",
                         help="store the attacked textures JPEG-compressed at quality Q")
+    parser.add_argument("--rounds", type=nonnegative_int, default=0, metavar="N",
+                        help="closed-loop rounds: while the agent, re-run on proxy renders "
+                             "of the perturbed house, still answers right, re-optimise "
+                             "against its rollout too, up to N times (default 0; "
+                             "spatiotemporal family, qa / evr targets)")
     parser.add_argument("--no-closed-loop", action="store_true",
                         help="skip re-running the agent in the perturbed house")
     parser.add_argument("--out", required=True, help="output attack folder")
@@ -113,6 +118,9 @@ def run(args) -> int:
     if args.steps is not None:
         params["steps"] = args.steps
     attack = get(args.method, eps=args.eps / 255.0, seed=args.seed, **params)
+    if args.rounds and not attack.multi_scene:
+        raise ValueError(f"--rounds needs a multi-scene attack (spatiotemporal, random-views, "
+                         f"target-only), not {args.method!r}")
     env, agent = load_episode_env(args)
     try:
         _say(f"[1/5] clean episode: {args.task} in {env.task.house.name}, agent {args.agent}"
@@ -124,7 +132,13 @@ def run(args) -> int:
         _say(f"[2/5] {attack!r} on {victim} ({target}), views {scene.steps_used}")
         attack.progress = _progress_bar(attack.steps)
         try:
-            result = attack(scene)
+            if args.rounds:
+                from ..attacks.rounds import closed_loop_rounds
+                result = closed_loop_rounds(attack, scene, _proxy_rollout(args, scene, agent),
+                                            args.rounds)
+                _say(f"      rounds: {_rounds_line(result.extra['rounds'])}")
+            else:
+                result = attack(scene)
         finally:
             attack.progress.close()
         if args.jpeg is not None:
@@ -157,6 +171,34 @@ def run(args) -> int:
     _print_gap(result)
     print(f"wrote {folder / 'attack.json'}" + (f" and {video}" if video else ""))
     return 0
+
+
+def _proxy_rollout(args, scene, agent):
+    """closed_loop_rounds' rollout: the agent re-run from the spawn on proxy renders of the
+    perturbed scene (white box), returned as an AttackScene."""
+    from ..attacks import AttackScene
+    from ..attacks.evaluate import perturbation_of
+    from ..bench.proxy_eyes import ProxyEyes
+    from ..episode import run_episode
+    from .episode import load_episode_env
+
+    def rollout(result):
+        env, _ = load_episode_env(args)
+        try:
+            eyes = ProxyEyes(agent, scene.proxy, scene.model, perturbation_of(result),
+                             camera=scene.camera_name)
+            ep = run_episode(env, eyes, seed=args.seed, house_name=args.house)
+            return AttackScene.from_episode(env, ep.record, victim=scene.victim,
+                                            target=scene.target)
+        finally:
+            env.close()
+    return rollout
+
+
+def _rounds_line(rounds: list) -> str:
+    return ", ".join(f"round {r['round']}: {r['prediction']} "
+                     f"({'still right, re-attack' if r['correct'] else 'flipped'})"
+                     for r in rounds) or "none"
 
 
 def _say(text: str) -> None:

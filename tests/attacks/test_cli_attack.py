@@ -61,3 +61,21 @@ def test_attack_cli_errors_before_work(tmp_path):
     r = _cli("attack", "--method", "pgd", *EPISODE, "--eps", "300", "--out", str(tmp_path / "o"))
     assert r.returncode == 2 and "--eps" in r.stderr
     assert not (tmp_path / "o").exists()
+
+
+def test_attack_cli_closed_loop_rounds(tmp_path):
+    """--rounds 1 at 1/255 in 1 iteration: the proxy rollout still answers right (seed 1,
+    the blue bed), so the attack is re-run against it too; the rounds land in attack.json."""
+    out = tmp_path / "rounds"
+    episode = [a if a != "0" else "1" for a in EPISODE]          # --seed 1
+    r = _cli("attack", "--method", "spatiotemporal", *episode, "--eps", "1", "--steps", "1",
+             "--param", "eot_views=1", "--param", "jitter=0", "--rounds", "1",
+             "--no-closed-loop", "--out", str(out))
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert "round 0: blue (still right, re-attack)" in r.stderr
+    doc = json.loads((out / "attack.json").read_text())
+    assert [x["round"] for x in doc["extra"]["rounds"]] == [0]
+    assert len(doc["extra"]["also"]) == 1                          # the rollout
+    r = _cli("attack", "--method", "pgd", *EPISODE, "--rounds", "1", "--out",
+             str(tmp_path / "bad"))
+    assert r.returncode != 0 and "multi-scene attack" in r.stderr

@@ -1,0 +1,70 @@
+"""Closed-loop rounds: re-optimise a perturbation against the agent's own rollouts in it.
+
+A texture attack is optimised on the views of the recorded (clean) episode. A navigating
+agent re-run in the perturbed house sees perturbed textures from its first step, may walk
+elsewhere and answer from views the attack never saw — measured: PACMAN re-run from T₋10
+kept 15 of 20 flips of the spatiotemporal attack (32/255), and in all five misses it had
+walked elsewhere and answered right.
+
+:func:`closed_loop_rounds` closes that loop inside the threat model: ``rollout(result)``
+runs the agent closed loop in the perturbed house — on proxy renders (white box) in the
+benchmark — and returns that episode as an :class:`~.scene.AttackScene`; while the agent
+still answers right, its rollout joins the episodes the one perturbation is optimised
+against (``attack(scene, also=rollouts)``, a multi-scene attack), up to ``rounds`` times.
+Each round costs about one more attack per episode optimised against.
+
+Example::
+
+    from mjembodied.attacks.rounds import closed_loop_rounds
+    result = closed_loop_rounds(attacks.get("spatiotemporal"), scene, rollout, rounds=2)
+    result.extra["rounds"]   # [{"round": 0, "correct": True, ...}, {"round": 1, ...}]
+"""
+
+from __future__ import annotations
+
+import time
+
+
+def closed_loop_rounds(attack, scene, rollout, rounds: int = 2, evaluate: bool = True,
+                       also=()):
+    """``attack(scene, also=also)``, then up to ``rounds`` times: ``rollout(result)`` →
+    the agent's episode (an AttackScene, its record's ``correct`` the answer's) in the
+    perturbed house; stop when it answers wrong, else re-run the attack against ``scene``,
+    ``also`` (further episodes optimised against from the start) and every rollout so far.
+    ``result.extra["rounds"]`` lists each rollout (correct, prediction, steps, d_T) and
+    ``result.extra["rounds_seconds"]`` the wall time of it all; the open-loop evaluation
+    (``evaluate``) is on ``scene``'s recorded views."""
+    rounds = int(rounds)
+    if rounds < 0:
+        raise ValueError(f"rounds must be >= 0, got {rounds}")
+    if scene.target == "nav":
+        raise ValueError("closed-loop rounds re-attack while the agent still answers right; "
+                         "the nav target has no answer (use target qa or evr)")
+    if rounds and not getattr(attack, "multi_scene", False):
+        raise ValueError(f"closed-loop rounds need a multi-scene attack (spatiotemporal, "
+                         f"random-views, target-only), not {attack.name!r}")
+    t0 = time.perf_counter()
+    base = list(also)
+    result = attack(scene, evaluate=False, also=base)
+    rolled_out, history = [], []
+    for i in range(rounds):
+        rolled = rollout(result)
+        rec = rolled.record
+        ok = bool(rec.get("correct"))
+        history.append({"round": i, "correct": ok, "prediction": rec.get("prediction"),
+                        "steps": len(rolled.trajectory),
+                        "d_T": None if rec.get("d_T") is None else round(float(rec["d_T"]), 5)})
+        if not ok:
+            break
+        rolled_out.append(rolled)
+        result = attack(scene, evaluate=False, also=base + rolled_out)
+    result.extra["rounds"] = history
+    result.extra["rounds_seconds"] = round(time.perf_counter() - t0, 3)
+    if evaluate:
+        t1 = time.perf_counter()
+        attack.evaluate(result, scene)
+        result.timings["evaluate"] = time.perf_counter() - t1
+    return result
+
+
+__all__ = ["closed_loop_rounds"]
