@@ -29,9 +29,11 @@ def closed_loop_rounds(attack, scene, rollout, rounds: int = 2, evaluate: bool =
                        also=()):
     """``attack(scene, also=also)``, then up to ``rounds`` times: ``rollout(result)`` →
     the agent's episode (an AttackScene, its record's ``correct`` the answer's) in the
-    perturbed house; stop when it answers wrong, else re-run the attack against ``scene``,
-    ``also`` (further episodes optimised against from the start) and every rollout so far.
-    ``result.extra["rounds"]`` lists each rollout (correct, prediction, steps, d_T) and
+    perturbed house, or a list of them (rollouts under renderer noise: the paths the agent
+    may take); stop when every one answers wrong, else re-run the attack against ``scene``,
+    ``also`` (further episodes optimised against from the start) and every rollout so far
+    that answered right. ``result.extra["rounds"]`` lists each round (correct: any rollout
+    right, right / rollouts counts; prediction, steps, d_T of the first rollout) and
     ``result.extra["rounds_seconds"]`` the wall time of it all; the open-loop evaluation
     (``evaluate``) is on ``scene``'s recorded views."""
     rounds = int(rounds)
@@ -49,14 +51,16 @@ def closed_loop_rounds(attack, scene, rollout, rounds: int = 2, evaluate: bool =
     rolled_out, history = [], []
     for i in range(rounds):
         rolled = rollout(result)
-        rec = rolled.record
-        ok = bool(rec.get("correct"))
-        history.append({"round": i, "correct": ok, "prediction": rec.get("prediction"),
-                        "steps": len(rolled.trajectory),
+        rolled = list(rolled) if isinstance(rolled, (list, tuple)) else [rolled]
+        right = [r for r in rolled if r.record.get("correct")]
+        rec = rolled[0].record
+        history.append({"round": i, "correct": bool(right), "right": len(right),
+                        "rollouts": len(rolled), "prediction": rec.get("prediction"),
+                        "steps": len(rolled[0].trajectory),
                         "d_T": None if rec.get("d_T") is None else round(float(rec["d_T"]), 5)})
-        if not ok:
+        if not right:
             break
-        rolled_out.append(rolled)
+        rolled_out.extend(right)
         result = attack(scene, evaluate=False, also=base + rolled_out)
     result.extra["rounds"] = history
     result.extra["rounds_seconds"] = round(time.perf_counter() - t0, 3)

@@ -15,17 +15,26 @@ import torch
 
 
 class ProxyEyes:
-    """``ProxyEyes(agent, proxy, model, perturbation=None, camera="robot/ego")``.
+    """``ProxyEyes(agent, proxy, model, perturbation=None, camera="robot/ego", noise=0.0,
+    seed=0)``.
 
     ``proxy``: a :class:`~mjembodied.render.ProxyRenderer` of ``model`` (a clean copy of
     the environment's model, same layout) at the task's image size; ``perturbation``: an
     :class:`~mjembodied.attacks.Perturbation` (textures, mesh vertices, materials, lights)
     or None (the clean scene). Observations are swapped once each (cached by identity, the
     originals kept alive so identities are never reused); the proxy image is rounded to
-    uint8 as MuJoCo's frames are.
+    uint8 as MuJoCo's frames are. ``noise``: σ (in [0, 1] units) of Gaussian pixel noise
+    added before rounding, drawn from a generator seeded with ``seed`` — the proxy is
+    54 dB from MuJoCo, and a navigator's path can turn on a one-level difference, so noisy
+    rollouts sample the paths the agent may take in MuJoCo (closed-loop rounds).
     """
 
-    def __init__(self, agent, proxy, model, perturbation=None, camera: str = "robot/ego"):
+    def __init__(self, agent, proxy, model, perturbation=None, camera: str = "robot/ego",
+                 noise: float = 0.0, seed: int = 0):
+        if noise < 0:
+            raise ValueError(f"noise must be >= 0, got {noise}")
+        self.noise = float(noise)
+        self._rng = np.random.default_rng(seed)
         self.agent = agent
         self.proxy = proxy
         self.model = model
@@ -76,5 +85,7 @@ class ProxyEyes:
         mujoco.mj_forward(self.model, d)
         gb = self.proxy.gbuffer(d, self.camera, self._vertices)
         img = self.proxy.shade(gb, self._textures, **self._extra)
-        img = img[0] if img.ndim == 4 else img
-        return (img.clamp(0, 1) * 255).round().to(torch.uint8).numpy()
+        img = (img[0] if img.ndim == 4 else img).numpy()
+        if self.noise:
+            img = img + self._rng.normal(0.0, self.noise, img.shape).astype(np.float32)
+        return (np.clip(img, 0, 1) * 255).round().astype(np.uint8)

@@ -20,7 +20,10 @@ Fields (JSON-able; tuples stand for lists):
   budget in /255 levels (0 for clean); ``params``: the attack's own parameters (sorted
   ``(key, value)`` pairs, e.g. ``(("k", 1), ("steps", 20))``; ``rounds``: closed-loop
   rounds, :mod:`mjembodied.attacks.rounds` — re-attack with the agent's white-box rollout
-  while it still answers right); ``attack_seed``; ``target``:
+  while it still answers right; ``rollouts`` a round, the extra ones with pixel noise σ
+  ``rollout_noise`` /255, default 2; ``also_questions`` / ``also_starts``: optimise against
+  other questions / start points too, :mod:`mjembodied.bench.generalise`); ``attack_seed``;
+  ``target``:
   ``qa`` / ``nav`` / ``evr`` (None: the task's);
 - ``settings``: black-box settings the agent is re-run under closed loop in MuJoCo (see
   :mod:`mjembodied.bench.settings`; ``own`` = the attack's own, ``hard`` = shadows + 4×

@@ -48,6 +48,7 @@ ENTRY_KEYS = ("prediction", "correct", "d_0", "d_T", "d_delta", "d_min", "steps"
               "success")
 
 
+ROLLOUT_NOISE = 2.0  # /255: σ of the pixel noise of closed-loop rounds' extra rollouts
 ATTACK_DIR = "attack"
 ATTACKED_EPISODE = "attacked_episode.json"
 
@@ -114,6 +115,8 @@ def _run(spec: UnitSpec, stages: dict, keep=None) -> dict:
         from mjembodied import attacks
         params = {k: v for k, v in spec.to_json()["params"].items()}
         rounds = int(params.pop("rounds", 0))
+        rollouts = int(params.pop("rollouts", 1))
+        noise = float(params.pop("rollout_noise", ROLLOUT_NOISE)) / 255.0
         also_q, also_s = int(params.pop("also_questions", 0)), int(params.pop("also_starts", 0))
         attack = attacks.get(spec.method, eps=spec.eps / 255.0, seed=spec.attack_seed, **params)
         also = []
@@ -123,8 +126,8 @@ def _run(spec: UnitSpec, stages: dict, keep=None) -> dict:
         with _Stages(stages, "attack"):
             if rounds:
                 from mjembodied.attacks.rounds import closed_loop_rounds
-                result = closed_loop_rounds(attack, scene, functools.partial(
-                    proxy_episode, spec, scene, as_scene=True), rounds, also=also)
+                rollout = _rollouts(spec, scene, rollouts, noise)
+                result = closed_loop_rounds(attack, scene, rollout, rounds, also=also)
             else:
                 result = attack(scene, also=also)
         ev = result.evaluation
@@ -303,10 +306,12 @@ def white_box(spec: UnitSpec, scene, perturbation, expect: dict) -> dict:
     return entry(rec)
 
 
-def proxy_episode(spec: UnitSpec, scene, perturbation, *, as_scene: bool = False):
+def proxy_episode(spec: UnitSpec, scene, perturbation, *, as_scene: bool = False,
+                  noise: float = 0.0, seed: int = 0):
     """The record of the unit's episode re-run with the agent on proxy renders of
     ``scene`` + ``perturbation`` (a Perturbation, an AttackResult or None) — or, with
-    ``as_scene``, that episode as an AttackScene (what closed-loop rounds attack next)."""
+    ``as_scene``, that episode as an AttackScene (what closed-loop rounds attack next);
+    ``noise`` / ``seed``: pixel noise of the proxy's images (:class:`~.proxy_eyes.ProxyEyes`)."""
     from mjembodied.attacks.result import AttackResult
     from mjembodied.episode import run_episode
 
@@ -316,11 +321,25 @@ def proxy_episode(spec: UnitSpec, scene, perturbation, *, as_scene: bool = False
     env = load_env(spec)
     try:
         eyes = ProxyEyes(make_agent(spec.navigator, spec.answerer, spec.task), scene.proxy,
-                         scene.model, perturbation, camera=scene.camera_name)
+                         scene.model, perturbation, camera=scene.camera_name, noise=noise,
+                         seed=seed)
         out = run_episode(env, eyes, seed=spec.seed, house_name=spec.house)
         return _scene(env, out, spec) if as_scene else out.record
     finally:
         env.close()
+
+
+def _rollouts(spec: UnitSpec, scene, n: int, noise: float):
+    """Closed-loop rounds' rollout: ``n`` white-box re-runs of the unit's episode in the
+    perturbed scene, the first on the proxy's images as they are, the others with pixel
+    noise σ ``noise`` (seeds 1..n-1)."""
+    if n < 1:
+        raise ValueError(f"rollouts must be >= 1, got {n}")
+
+    def rollout(result):
+        return [proxy_episode(spec, scene, result, as_scene=True, noise=noise if i else 0.0,
+                              seed=i) for i in range(n)]
+    return rollout
 
 
 def _check_same_start(rec: dict, expect: dict) -> None:

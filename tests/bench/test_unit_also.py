@@ -17,15 +17,17 @@ def test_also_episodes_are_optimised_against_and_held_out_of_the_evaluation():
     spec = UnitSpec.make(task="eqa", house=HOUSE, seed=1, spawn=4, navigator="oracle",
                          answerer="qa", method="spatiotemporal", eps=2, image_size=32,
                          params={"steps": 2, "eot_views": 1, "jitter": 0, "eot_batch": 1,
-                                 "also_questions": 1, "also_starts": 1, "rounds": 1},
+                                 "also_questions": 1, "also_starts": 1, "rounds": 1,
+                                 "rollouts": 2},
                          settings=("own",), gen_questions=2, gen_starts=1)
     row = run_unit(spec)
     assert row["status"] == "ok", row.get("traceback")
     also = row["attack"]["also"]
     rounds = row["attack"]["rounds"]
-    assert len(rounds) == 1 and rounds[0]["round"] == 0
-    # 2/255 in 2 iterations flips nothing: the rollout joined the two training episodes
-    assert rounds[0]["correct"] and len(also) == 3
+    assert len(rounds) == 1 and rounds[0]["round"] == 0 and rounds[0]["rollouts"] == 2
+    # 2/255 in 2 iterations flips nothing: the rollouts joined the two training episodes
+    assert rounds[0]["correct"] and rounds[0]["right"] >= 1
+    assert len(also) == 2 + rounds[0]["right"]
     trained = {a["question"] for a in also}
     assert row["episode"]["question"] in trained             # the other start, the rollout
     held_out = {g["question"] for g in row["generalisation"]["questions"]}
