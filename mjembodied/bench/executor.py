@@ -102,10 +102,14 @@ class LocalExecutor:
     itself when a worker dies and submits the units that were running again; the unit whose
     worker died counts a try (at most ``retries`` more), the others ran beside it and
     simply start over. ``keep_open=True`` keeps one pool (and what its workers cached) for
-    every ``imap`` call until :meth:`close` — for callers that map a batch at a time."""
+    every ``imap`` call until :meth:`close` — for callers that map a batch at a time.
+    ``isolate=True`` runs even one worker in a child process, so that a native crash of a
+    unit (MuJoCo, GL, torch) is retried like a worker death instead of ending the run —
+    what ``mjembodied benchmark`` uses (one such crash, "free(): corrupted unsorted
+    chunks", ended an in-process run after 9 units here)."""
 
     def __init__(self, workers: int = 1, threads: int = 1, retries: int = RETRIES,
-                 keep_open: bool = False):
+                 keep_open: bool = False, isolate: bool = False):
         if int(workers) < 1:
             raise ValueError(f"workers must be >= 1, got {workers}")
         if int(retries) < 0:
@@ -114,11 +118,12 @@ class LocalExecutor:
         self.threads = int(threads)
         self.retries = int(retries)
         self.keep_open = bool(keep_open)  # one pool for every imap call until close()
+        self.isolate = bool(isolate)      # child processes even for one worker
         self._pool = self._started = None
 
     def imap(self, fn, specs):
         specs = list(specs)
-        if self.workers == 1 or len(specs) <= 1:
+        if not self.isolate and (self.workers == 1 or len(specs) <= 1):
             _init_worker(self.threads)
             for spec in specs:
                 yield spec, fn(spec)
@@ -202,14 +207,15 @@ class LocalExecutor:
 
 
 def make_executor(name: str = "local", workers: int = 1, threads: int = 1,
-                  address: str | None = None, retries: int = RETRIES):
-    """An executor by name: ``local`` (``workers`` processes) or ``ray`` (Ray tasks on the
-    cluster at ``address``, else on a local instance with ``workers`` CPUs)."""
+                  address: str | None = None, retries: int = RETRIES, isolate: bool = False):
+    """An executor by name: ``local`` (``workers`` processes; ``isolate`` even for one, see
+    :class:`LocalExecutor`) or ``ray`` (Ray tasks on the cluster at ``address``, else on a
+    local instance with ``workers`` CPUs; always in worker processes)."""
     if name == "local":
         if address is not None:
             raise ExecutorError("a Ray address is for the ray executor: add --executor ray, "
                                 "or leave --ray-address out")
-        return LocalExecutor(workers=workers, threads=threads, retries=retries)
+        return LocalExecutor(workers=workers, threads=threads, retries=retries, isolate=isolate)
     if name == "ray":
         from .ray_executor import RayExecutor
         return RayExecutor(address=address, workers=None if address else workers,

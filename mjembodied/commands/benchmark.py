@@ -227,7 +227,8 @@ def run(args) -> int:
     if args.estimate:
         return _estimate(units, args)
     print(f"{len(units)} units -> {out}", file=sys.stderr, flush=True)
-    executor = make_executor(args.executor, args.workers, args.threads, address=args.ray_address)
+    executor = make_executor(args.executor, args.workers, args.threads, address=args.ray_address,
+                             isolate=True)  # a native crash of a unit is retried, not fatal
     summary = run_benchmark(units, out, executor=executor, meta=meta, limit=args.limit,
                             videos=args.videos)
     print(f"ran {summary['ran']} units in {summary['wall_s']:.0f} s "

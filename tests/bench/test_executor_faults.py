@@ -25,6 +25,7 @@ from mjembodied.bench.executor import WorkerLostError
 
 ROOT = Path(__file__).resolve().parents[2]
 HOUSE = str(ROOT / "tests" / "env" / "fixtures" / "tiny_house")
+RAN = "MJEMBODIED_TEST_RAN"        # a file each counted unit appends its method to
 DIE = "MJEMBODIED_TEST_DIE"        # "once:MARKER" or "always": how the pgd unit's worker dies
 
 
@@ -51,6 +52,14 @@ def _fake_unit(spec: dict) -> dict:
             "timing": {"wall_s": 0.3, "cpu_s": 0.1, "stages": {}}}
 
 
+def _counting_unit(spec: dict) -> dict:
+    """:func:`_fake_unit` that appends the unit's method to the file ``$MJEMBODIED_TEST_RAN``
+    (the CLI runs even one worker in a child process)."""
+    with open(os.environ[RAN], "a") as f:
+        f.write(spec["method"] + "\n")
+    return _fake_unit(spec)
+
+
 def _lines(folder) -> list[dict]:
     """Every line of results.jsonl, each of which must be a whole JSON row."""
     text = (Path(folder) / "results.jsonl").read_text()
@@ -63,12 +72,16 @@ def fake_unit(monkeypatch):
     monkeypatch.setattr("mjembodied.bench.unit.run_unit", _fake_unit)
 
 
+@pytest.mark.parametrize("workers, isolate", [(2, False), (1, True)])
 def test_a_worker_killed_mid_unit_is_retried_and_the_cut_off_try_stores_nothing(
-        fake_unit, monkeypatch, tmp_path):
+        fake_unit, monkeypatch, tmp_path, workers, isolate):
+    """Two workers, or one isolated in a child process (the benchmark CLI's way to run one
+    worker: a native crash of a unit is retried rather than ending the run)."""
     marker = tmp_path / "killed_pid"
     monkeypatch.setenv(DIE, f"once:{marker}")
     units = _units()
-    summary = run_benchmark(units, tmp_path / "out", executor=LocalExecutor(workers=2),
+    summary = run_benchmark(units, tmp_path / "out",
+                            executor=LocalExecutor(workers=workers, isolate=isolate),
                             progress=False, report=False)
     assert summary["ran"] == 3
     rows = _lines(tmp_path / "out")
@@ -124,16 +137,13 @@ def test_a_full_disk_fails_fast_in_the_cli(fake_unit, tmp_path, monkeypatch, cap
     message names results.jsonl."""
     from mjembodied.bench import store as store_module
     from mjembodied.cli import main
-    ran = []
-
-    def counting_unit(spec):
-        ran.append(spec["method"])
-        return _fake_unit(spec)
+    ran = tmp_path / "ran"
+    monkeypatch.setenv(RAN, str(ran))
 
     def full(fd, data):
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
 
-    monkeypatch.setattr("mjembodied.bench.unit.run_unit", counting_unit)
+    monkeypatch.setattr("mjembodied.bench.unit.run_unit", _counting_unit)
     monkeypatch.setattr(store_module, "_write_all", full)
     out = tmp_path / "out"
     assert main(["benchmark", "--houses", HOUSE, "--models", "oracle", "--methods",
@@ -141,7 +151,7 @@ def test_a_full_disk_fails_fast_in_the_cli(fake_unit, tmp_path, monkeypatch, cap
     err = capsys.readouterr().err
     assert "\nerror: cannot write " in err and "results.jsonl" in err, err
     assert "No space left on device" in err and "Traceback" not in err
-    assert len(ran) == 1 and (out / "results.jsonl").read_bytes() == b""
+    assert len(ran.read_text().split()) == 1 and (out / "results.jsonl").read_bytes() == b""
 
 
 def test_a_full_disk_before_the_first_unit_runs_nothing(tmp_path, monkeypatch):
