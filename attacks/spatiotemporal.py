@@ -58,6 +58,14 @@ Method:
 All views and EOT samples of an iteration go through one ``proxy.shade`` on cached
 G-buffers and one victim encoder pass (views shared by samples are encoded once).
 
+Several episodes at once (``attack(scene, also=[scene_b, ...])``, same house and target):
+steps 1, 2 and 5 run per episode, the perturbed textures are the union of their contextual
+objects' (each texture's ω-scale the largest any episode gives it), and the loss is the mean
+of the episodes' losses, each with its own views and EOT draw — one perturbation against
+other questions, start points or the agent's own rollouts (:mod:`~mjembodied.attacks.rounds`).
+``kappa`` (default None) floors the margin at −kappa (C&W's confidence), so that an episode
+already flipped by that much stops pulling the update away from the others.
+
 Defaults: eps 32/255, steps 60, K 3, M all (room surfaces included), margin loss, λ 1,
 lr 0.1, momentum 0.9, weight decay 1e-4, 5 EOT views per object, 2 jitter copies, 8 EOT
 samples per iteration, no transfer_eot. ``loss="prob", structure=False`` is the paper's
@@ -122,7 +130,9 @@ class SpatiotemporalAttack(Attack):
     how often (iterations) the read-but-unselected views showing attacked textures are
     re-rendered (None: every iteration when there are at most 4, else every 4th — the
     navigator reads every step of the trajectory); ``structure`` (default True) also
-    perturbs the floor, wall and ceiling textures seen in the selected views.
+    perturbs the floor, wall and ceiling textures seen in the selected views; ``kappa``
+    floors the margin loss at −kappa (None: no floor). ``attack(scene, also=[...])``
+    optimises against further episodes of the house too (see the module docstring).
     """
 
     name = "spatiotemporal"
