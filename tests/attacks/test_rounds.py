@@ -95,3 +95,14 @@ def test_rounds_re_attack_while_the_rollout_answers_right(two):
         closed_loop_rounds(strong, a, rollout, rounds=-1)
     with pytest.raises(ValueError, match="multi-scene"):
         closed_loop_rounds(attacks.get("pgd", steps=1), a, rollout, rounds=1)
+
+
+def test_kappa_floors_the_margin(two):
+    """With the margin floored at 0 the optimisation stops pushing an episode once it is
+    flipped (only the perceptual term is left), so it ends nearer the boundary."""
+    a, _b = two
+    kw = dict(eps=32 / 255, steps=12, seed=0, **SMALL)
+    free = attacks.get("spatiotemporal", **kw)(a, evaluate=False)
+    floored = attacks.get("spatiotemporal", kappa=0.0, **kw)(a, evaluate=False)
+    assert _p(a, free) < _p(a, floored)
+    assert free.loss[:2] == floored.loss[:2]                 # the same until the floor is hit
