@@ -89,3 +89,18 @@ class ProxyEyes:
         if self.noise:
             img = img + self._rng.normal(0.0, self.noise, img.shape).astype(np.float32)
         return (np.clip(img, 0, 1) * 255).round().astype(np.uint8)
+
+
+def run_on_proxy(env, agent, scene, perturbation=None, *, seed: int, house_name=None,
+                 noise: float = 0.0, noise_seed: int = 0):
+    """``run_episode`` of ``agent`` in ``env`` seeing proxy renders of ``scene``'s model with
+    ``perturbation`` (a Perturbation, an AttackResult or None) — the white-box closed loop;
+    ``noise`` / ``noise_seed``: the pixel noise of :class:`ProxyEyes`."""
+    from mjembodied.attacks.evaluate import perturbation_of
+    from mjembodied.attacks.result import AttackResult
+    from mjembodied.episode import run_episode
+    if isinstance(perturbation, AttackResult):
+        perturbation = perturbation_of(perturbation)
+    eyes = ProxyEyes(agent, scene.proxy, scene.model, perturbation, camera=scene.camera_name,
+                     noise=noise, seed=noise_seed)
+    return run_episode(env, eyes, seed=seed, house_name=house_name)

@@ -312,18 +312,12 @@ def proxy_episode(spec: UnitSpec, scene, perturbation, *, as_scene: bool = False
     ``scene`` + ``perturbation`` (a Perturbation, an AttackResult or None) — or, with
     ``as_scene``, that episode as an AttackScene (what closed-loop rounds attack next);
     ``noise`` / ``seed``: pixel noise of the proxy's images (:class:`~.proxy_eyes.ProxyEyes`)."""
-    from mjembodied.attacks.result import AttackResult
-    from mjembodied.episode import run_episode
-
-    from .proxy_eyes import ProxyEyes
-    if isinstance(perturbation, AttackResult):
-        perturbation = _perturbation(perturbation)
+    from .proxy_eyes import run_on_proxy
     env = load_env(spec)
     try:
-        eyes = ProxyEyes(make_agent(spec.navigator, spec.answerer, spec.task), scene.proxy,
-                         scene.model, perturbation, camera=scene.camera_name, noise=noise,
-                         seed=seed)
-        out = run_episode(env, eyes, seed=spec.seed, house_name=spec.house)
+        out = run_on_proxy(env, make_agent(spec.navigator, spec.answerer, spec.task), scene,
+                           perturbation, seed=spec.seed, house_name=spec.house, noise=noise,
+                           noise_seed=seed)
         return _scene(env, out, spec) if as_scene else out.record
     finally:
         env.close()

@@ -177,17 +177,13 @@ def _proxy_rollout(args, scene, agent):
     """closed_loop_rounds' rollout: the agent re-run from the spawn on proxy renders of the
     perturbed scene (white box), returned as an AttackScene."""
     from ..attacks import AttackScene
-    from ..attacks.evaluate import perturbation_of
-    from ..bench.proxy_eyes import ProxyEyes
-    from ..episode import run_episode
+    from ..bench.proxy_eyes import run_on_proxy
     from .episode import load_episode_env
 
     def rollout(result):
         env, _ = load_episode_env(args)
         try:
-            eyes = ProxyEyes(agent, scene.proxy, scene.model, perturbation_of(result),
-                             camera=scene.camera_name)
-            ep = run_episode(env, eyes, seed=args.seed, house_name=args.house)
+            ep = run_on_proxy(env, agent, scene, result, seed=args.seed, house_name=args.house)
             return AttackScene.from_episode(env, ep.record, victim=scene.victim,
                                             target=scene.target)
         finally:
