@@ -91,6 +91,13 @@ def write_report(out, res: dict) -> Path:
     return path
 
 
+def _outside(units: dict) -> str:
+    n = units.get("outside_plan", 0)
+    return (f" {n} rows of results.jsonl from other grids are left out of this report (run "
+            f"again with their methods / options added to the grid to include them)."
+            if n else "")
+
+
 def _header(res) -> list[str]:
     u, meta = res["units"], res.get("meta") or {}
     lines = ["# Transfer benchmark", ""]
@@ -100,7 +107,8 @@ def _header(res) -> list[str]:
     lines += [f"Units: {u['rows']} rows{planned}: {u['ok']} ok, {u['skipped']} skipped "
               f"(no spawn / plan), {u['error']} failed. "
               + (f"Wall time of the session that finished: {meta['session_wall_s']:.0f} s."
-                 if meta.get("session_wall_s") is not None else ""), "",
+                 if meta.get("session_wall_s") is not None else "")
+              + _outside(u), "",
               "Accuracy: share of answers right, Wilson 95 % interval in brackets; distances "
               "(geodesic m): mean ± 95 % half-width; n = episodes. White box: the agent "
               "navigates (MuJoCo physics) and answers on proxy renders of the scene; black "

@@ -275,5 +275,7 @@ def _print_summary(res, out) -> None:
                 vals.append("n/a" if not a else f"{100 * a['p']:.0f} % ({a['n']})")
             print(f"  {task}/{target} {nav:10s} {label:24s} " + " / ".join(vals))
     u = res["units"]
-    print(f"units: {u['ok']} ok, {u['skipped']} skipped, {u['error']} failed")
+    print(f"units: {u['ok']} ok, {u['skipped']} skipped, {u['error']} failed"
+          + (f"; {u['outside_plan']} rows of other grids in results.jsonl left out"
+             if u.get("outside_plan") else ""))
     print(f"wrote {Path(out) / 'results.json'} and {Path(out) / 'report.md'}")

@@ -132,6 +132,19 @@ def test_report_renders_from_results_jsonl(tmp_path):
     assert res["timing"]["per_label"]["spatiotemporal@32"]["cpu_s"] == 5.0
 
 
+def test_report_says_what_it_leaves_out(tmp_path):
+    store = ResultsStore(tmp_path)
+    for r in _rows():
+        store.append(r)
+    plan = [UnitSpec.make(house="h", seed=s, spawn=7, navigator="pacman", method="clean", eps=0,
+                          cross=("nav-gru",)) for s in range(4)]     # an earlier, smaller grid
+    res = finish(tmp_path, units=plan)
+    assert res["units"]["rows"] == 4 and res["units"]["outside_plan"] == 5
+    assert "5 rows of results.jsonl from other grids are left out" in (
+        tmp_path / "report.md").read_text()
+    assert finish(tmp_path, units=None)["units"]["outside_plan"] == 0   # no plan: every row
+
+
 def test_spawn_labels():
     assert spawn_label(15, {"mean": 2.81}) == "T₋15 (d_0 2.81 m; paper-matched: T₋30 2.88 m)"
     assert spawn_label(30, {"mean": 5.9}) == "T₋30 (d_0 5.90 m)"
