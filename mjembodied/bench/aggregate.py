@@ -145,6 +145,7 @@ def transfer(rows) -> list[dict]:
                 continue
             s["ratio"] = _ratio(s, white)
             s["flips_kept"] = _kept(items, "white", b)
+            s["both_right"] = _both_right(items, "white", b)
             rec["settings"][b] = s
         if rec["open"]["proxy"] and rec["open"]["mujoco"]:
             rec["open"]["ratio"] = _ratio(rec["open"]["mujoco"], rec["open"]["proxy"])
@@ -185,6 +186,23 @@ def _kept(items, src, dst):
             if k2 in ce and k2 in ae and ce[k2].get("correct") and ae[k2].get("correct") is False:
                 kept += 1
     return {"flips": flips, "kept": kept}
+
+
+def _both_right(items, src, dst):
+    """The transfer ratio without the renderers' clean difference: on the episodes answered
+    right clean under both ``src`` and ``dst``, {n, flipped_src, flipped_dst, ratio} (ratio =
+    flipped_dst / flipped_src, None when nothing flipped in ``src``)."""
+    n = f_src = f_dst = 0
+    for ce, ae, nav in items:
+        k1, k2 = (src, nav), (dst, nav)
+        if not all(k in ce and k in ae for k in (k1, k2)):
+            continue
+        if ce[k1].get("correct") and ce[k2].get("correct"):
+            n += 1
+            f_src += ae[k1].get("correct") is False
+            f_dst += ae[k2].get("correct") is False
+    return {"n": n, "flipped_src": f_src, "flipped_dst": f_dst,
+            "ratio": f_dst / f_src if f_src else None}
 
 
 def cross_model(rows) -> list[dict]:

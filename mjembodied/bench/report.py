@@ -202,11 +202,31 @@ def _transfer(res, out) -> list[str]:
         else:
             row += f" {ratio:.2f}" + (f" ({fk['kept']}/{fk['flips']} flips kept)" if fk else "") + " |"
         lines.append(row)
-    lines.append("")
+    lines += [""] + _both_right_table(recs, settings)
     fig = _transfer_figure(recs, settings, out)
     if fig:
         lines += [f"![attacked accuracy, white vs black box]({fig})", ""]
     return lines
+
+
+def _both_right_table(recs, settings) -> list[str]:
+    """The ratio on the episodes right clean under both renderers: a navigator's clean
+    paths differ between proxy and MuJoCo too, and the ratio above counts that difference."""
+    rows = []
+    for t in recs:
+        cells = []
+        for s in settings:
+            b = (t["settings"].get(s) or {}).get("both_right")
+            cells.append("n/a" if not b else
+                         f"{b['flipped_src']} → {b['flipped_dst']} of {b['n']} "
+                         f"({'n/a' if b['ratio'] is None else format(b['ratio'], '.2f')})")
+        rows.append(f"| {t['label']} | {t['navigator']} + {t['answerer']} | "
+                    + " | ".join(cells) + " |")
+    return ["The same on the episodes answered right clean both on the proxy and under the "
+            "setting (the renderers' clean difference left out): flipped on the proxy → "
+            "flipped on MuJoCo, of n (ratio).", "",
+            "| attack | model |" + "".join(f" {s} |" for s in settings),
+            "|---|---|" + "---|" * len(settings), *rows, ""]
 
 
 def _drop(d) -> str:

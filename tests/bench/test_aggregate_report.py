@@ -101,6 +101,10 @@ def test_transfer_ratio_and_flips():
     assert hard["drop"] == pytest.approx(0.25)                 # 2/4 → 1/4
     assert hard["ratio"] == pytest.approx(1 / 3) and hard["flips_kept"] == {"flips": 3, "kept": 1}
     assert t["open"]["ratio"] == pytest.approx(0.5 / 0.75)
+    # right clean under both renderers: own seeds 0-2 (2 of 3 flips held), hard seeds 0-1
+    assert own["both_right"] == {"n": 3, "flipped_src": 3, "flipped_dst": 2,
+                                 "ratio": pytest.approx(2 / 3)}
+    assert hard["both_right"] == {"n": 2, "flipped_src": 2, "flipped_dst": 1, "ratio": 0.5}
 
 
 def test_cross_model_matrix():
@@ -125,7 +129,8 @@ def test_report_renders_from_results_jsonl(tmp_path):
                  "| spatiotemporal@32 | pacman + qa | 4 | 75 → 0 % | 75 → 25 % (0.67, 2/3) |",
                  "T₋7 (d_0 2.50 m; paper-matched: T₋10 1.15 m)", "75.0 % [30, 95]",
                  "![attacked accuracy, white vs black box](transfer.png)",
-                 "| pacman | 25 % (75 %), 4 | 50 % (75 %), 4 |"):
+                 "| pacman | 25 % (75 %), 4 | 50 % (75 %), 4 |",
+                 "| spatiotemporal@32 | pacman + qa | 3 → 2 of 3 (0.67) | 2 → 1 of 2 (0.50) |"):
         assert part in text, part
     for fig in ("transfer.png", "cross_model.png"):
         assert (tmp_path / fig).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
