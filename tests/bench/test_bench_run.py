@@ -58,7 +58,7 @@ def test_cli_run_writes_rows_results_and_report(reference, capsys):
     assert sorted(u["method"] for u in plan["units"]) == ["clean", "gaussian", "pgd"]
     res = json.loads((reference / "results.json").read_text())
     assert res["units"] == {"rows": 3, "ok": 3, "skipped": 0, "error": 0, "planned": 3,
-                            "remaining": 0}
+                            "remaining": 0, "outside_plan": 0}
     cells = [c for c in res["table1"] if c["label"] == "clean" and c["spawn"] == 4]
     assert {c["box"] for c in cells} == {"white", "own", "hard", "open_proxy", "open_mujoco"}
     own = next(c for c in cells if c["box"] == "own")
