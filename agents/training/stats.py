@@ -17,7 +17,8 @@ def wilson(successes: int, n: int) -> tuple[float, float, float]:
     den = 1 + Z95 ** 2 / n
     centre = (p + Z95 ** 2 / (2 * n)) / den
     half = Z95 * math.sqrt(p * (1 - p) / n + Z95 ** 2 / (4 * n * n)) / den
-    return p, centre - half, centre + half
+    # at 0 % and 100 % the bound equals p; rounding may put it 1e-17 on the wrong side
+    return p, min(p, centre - half), max(p, centre + half)
 
 
 def mean_ci(values) -> tuple[float, float]:

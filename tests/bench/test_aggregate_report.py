@@ -10,6 +10,7 @@ import math
 import pytest
 
 from mjembodied.bench import ResultsStore, UnitSpec, aggregate, finish
+from mjembodied.bench.aggregate import accuracy
 from mjembodied.bench.report import spawn_label
 
 
@@ -71,6 +72,15 @@ def _wilson(k, n, z=1.959963984540054):
     c = (p + z * z / (2 * n)) / den
     h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
     return p, c - h, c + h
+
+
+def test_interval_bounds_hold_p_at_0_and_100_percent():
+    # Wilson's bound at k = 0 came out 6e-17 above p for n = 3: a negative error bar, and the
+    # transfer figure (matplotlib refuses negative yerr) ended the report
+    for n in range(1, 60):
+        for k in (0, n):
+            a = accuracy([True] * k + [False] * (n - k))
+            assert a["lo"] <= a["p"] <= a["hi"], (k, n, a)
 
 
 def test_table1_cells():
