@@ -177,11 +177,11 @@ def test_a_full_disk_before_the_first_unit_runs_nothing(tmp_path, monkeypatch):
     assert not executor.started
 
 
-def _cli(out, workers: int, episodes: int = 1):
+def _cli(out, workers: int):
     return [sys.executable, "-m", "mjembodied.cli", "benchmark", "--houses", HOUSE, "--models",
             "oracle", "--answerers", "qa", "--methods", "clean,gaussian,pgd", "--steps", "2",
-            "--image-size", "32", "--spawns", "4", "--episodes", str(episodes), "--settings",
-            "own", "--workers", str(workers), "--out", str(out)]
+            "--image-size", "32", "--spawns", "4", "--episodes", "1", "--settings", "own",
+            "--workers", str(workers), "--out", str(out)]
 
 
 def _group(pgid: int) -> list[int]:
@@ -214,10 +214,11 @@ def test_ctrl_c_keeps_finished_rows_ends_the_workers_and_resumes(tmp_path):
     with no key twice."""
     out = tmp_path / "out"
     env = dict(os.environ, OMP_NUM_THREADS="1")
-    # 3 episodes x 3 methods: enough units left after the first row that the SIGINT lands
-    # mid-run on a loaded machine too (with 3 units the last two could finish before it)
-    proc = subprocess.Popen(_cli(out, workers=2, episodes=3), cwd=tmp_path, env=env, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+    # SIGINT handled as in a terminal even where pytest itself runs with it ignored (a
+    # background job of a non-interactive shell: the child would inherit SIG_IGN)
+    proc = subprocess.Popen(_cli(out, workers=2), cwd=tmp_path, env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     results = out / "results.jsonl"
     deadline = time.time() + 300
     while time.time() < deadline and proc.poll() is None:
@@ -232,13 +233,13 @@ def test_ctrl_c_keeps_finished_rows_ends_the_workers_and_resumes(tmp_path):
     assert "interrupted" in err and "Traceback" not in err, err
     assert _group_gone(proc.pid), "worker processes outlived the interrupted run"
     rows = _lines(out)
-    assert 1 <= len(rows) < 9 and all(r["status"] == "ok" for r in rows)
+    assert 1 <= len(rows) < 3 and all(r["status"] == "ok" for r in rows)
     plan = [UnitSpec.from_json(u).key
             for u in json.loads((out / "plan.json").read_text())["units"]]
-    again = subprocess.run(_cli(out, workers=2, episodes=3), cwd=tmp_path, env=env, capture_output=True,
+    again = subprocess.run(_cli(out, workers=2), cwd=tmp_path, env=env, capture_output=True,
                            text=True, timeout=600)
     assert again.returncode == 0, again.stderr
     assert f"({len(rows)} were done before)" in again.stderr
     keys = [r["key"] for r in _lines(out)]
-    assert len(keys) == len(set(keys)) == 9 and sorted(keys) == sorted(plan)
+    assert len(keys) == len(set(keys)) == 3 and sorted(keys) == sorted(plan)
     assert [r for r in _lines(out)][: len(rows)] == rows             # the stored rows untouched
