@@ -156,12 +156,11 @@ def finish(out, units=None, wall_s: float | None = None, meta: dict | None = Non
     rows = ResultsStore(out).rows()
     plan_keys = None if units is None else [u.key for u in units]
     plan = {u.key for u in units} if units is not None else None
-    outside = 0
+    total = len(rows)
     if plan is not None:
-        outside = sum(1 for r in rows if r["key"] not in plan)
         rows = [r for r in rows if r["key"] in plan]
     res = aggregate(rows, plan_keys)
-    res["units"]["outside_plan"] = outside
+    res["units"]["outside_plan"] = total - len(rows)
     res["videos"] = listed(out, units)
     res["meta"] = dict(meta or {})
     if wall_s is not None:

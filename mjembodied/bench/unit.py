@@ -134,9 +134,10 @@ def _run(spec: UnitSpec, stages: dict, keep=None) -> dict:
         out["open_loop"] = {k: ev.get(k, {}) for k in ("clean", "attacked")}
         realisable = getattr(type(attack), "realisable", True) is not False
         out["attack"] = _attack_info(result, realisable)
-        pert = _perturbation(result) if realisable else None
         if not realisable:  # nothing written back: no closed loop to run (pgd2d)
             return out
+        from mjembodied.attacks.evaluate import perturbation_of
+        pert = perturbation_of(result)
     kept = None  # the attacked closed-loop record of setting own, when keeping artifacts
     with _Stages(stages, "black_box"):
         for name in spec.settings:
@@ -215,11 +216,6 @@ def _scene(env, ep, spec: UnitSpec):
     frames = ep.frames if ep.frames is not None and len(ep.frames) else None  # None: render
     return AttackScene.from_episode(env, ep.record, victim=victim, target=spec.target,
                                     frames=frames)
-
-
-def _perturbation(result):
-    from mjembodied.attacks.evaluate import perturbation_of
-    return perturbation_of(result)
 
 
 # -- evaluations -------------------------------------------------------------------------
