@@ -233,6 +233,7 @@ def generalisation(rows) -> list[dict]:
     """Per attack label: the original episodes (own setting) and the other questions /
     start points on the same perturbed scenes, clean vs attacked accuracy."""
     acc = collections.defaultdict(lambda: {"original": [], "questions": [], "starts": [],
+                                           "questions_same_target": [],
                                            "questions_on_perturbed": []})
     for r in rows:
         g = r.get("generalisation")
@@ -243,8 +244,11 @@ def generalisation(rows) -> list[dict]:
         own = (r.get("runs") or {}).get("own", {}).get(s["navigator"])
         if own is not None:
             d["original"].append(own)
+        targets = set((r.get("episode") or {}).get("targets") or ())
         for q in g.get("questions", []):
             d["questions"].append(q)
+            if q.get("target") in targets:  # the paper's Q: another question, the same object
+                d["questions_same_target"].append(q)
             if q.get("perturbed_target"):
                 d["questions_on_perturbed"].append(q)
         d["starts"] += g.get("starts", [])
@@ -253,7 +257,7 @@ def generalisation(rows) -> list[dict]:
         task, group, nav, ans, label = key
         rec = {"task": task, "group": group, "navigator": nav, "answerer": ans, "label": label,
                "original": accuracy(e.get("correct") for e in d["original"])}
-        for part in ("questions", "questions_on_perturbed", "starts"):
+        for part in ("questions", "questions_same_target", "questions_on_perturbed", "starts"):
             items = d[part]
             rec[part] = {"clean": accuracy(i["clean"].get("correct") for i in items),
                          "attacked": accuracy(i["attacked"].get("correct") for i in items),

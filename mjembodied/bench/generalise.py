@@ -2,7 +2,8 @@
 episodes a generalising attack is optimised against.
 
 - :func:`generalisation` — the same perturbed scene on other EQA questions (``gen_questions``;
-  those about the perturbed objects first) and on the unit's question from other start
+  those about the unit's own target object first — the paper's Q, which "fixes the object in
+  questions" — then those about other perturbed objects) and on the unit's question from other start
   points (``gen_starts``: other seeds, same spawn distance), each clean and attacked, closed
   loop in MuJoCo, setting own.
 - :func:`also_scenes` — with the unit parameters ``also_questions`` / ``also_starts``, the
@@ -91,8 +92,8 @@ def generalisation(spec, result, rec: dict, exclude=()) -> dict:
         others = [(t, o) for t, o in _questions(spec) if t not in skip]
         rng = np.random.default_rng(spec.seed)
         order = [others[i] for i in rng.permutation(len(others))]
-        hit = set(result.objects)
-        order = [q for q in order if q[1] in hit] + [q for q in order if q[1] not in hit]
+        hit, targets = set(result.objects), set(rec.get("targets") or ())
+        order = sorted(order, key=lambda q: (q[1] not in targets, q[1] not in hit))
         for text, obj in order[: 3 * spec.gen_questions]:
             if len(out["questions"]) >= spec.gen_questions:
                 break
@@ -101,7 +102,7 @@ def generalisation(spec, result, rec: dict, exclude=()) -> dict:
                 att = closed_loop(spec, spec.navigator, own, result, question=text)
             except (SpawnError, PlanningError):
                 continue
-            out["questions"].append({"question": text, "target": obj,
+            out["questions"].append({"question": text, "target": obj, "same_target": obj in targets,
                                      "perturbed_target": obj in hit, "clean": clean,
                                      "attacked": att})
     for i in range(spec.gen_starts):

@@ -359,16 +359,19 @@ def _generalisation(res) -> list[str]:
         return lines + ["Not run in this benchmark (units with gen_questions / gen_starts: "
                         "`--gen-questions N --gen-starts N`, or `--preset paper`).", ""]
     lines += ["Closed loop in MuJoCo, own settings. Q: other questions of the house on the "
-              "perturbed scene (those about perturbed objects first); T: the same question "
+              "perturbed scene (those about the attacked question's own object first, then "
+              "those about other perturbed objects); Q same object: the paper's Q (another "
+              "question about the object the perturbation was made for); T: the same question "
               "from other spawns at the same distance.", "",
               "| attack | model | original episodes (attacked) | Q clean → attacked (n) | "
-              "Q about perturbed objects | T clean → attacked (n) |", "|---|---|---|---|---|---|"]
+              "Q same object | Q about perturbed objects | T clean → attacked (n) |",
+              "|---|---|---|---|---|---|---|"]
     for r in recs:
-        q, qp, t = r["questions"], r["questions_on_perturbed"], r["starts"]
+        cells = [r[k] for k in ("questions", "questions_same_target", "questions_on_perturbed",
+                                "starts")]
         lines.append(f"| {r['label']} | {r['navigator']} + {r['answerer']} | {pct(r['original'])} | "
-                     f"{_short(q['clean'])} → {_short(q['attacked'])} ({q['n']}) | "
-                     f"{_short(qp['clean'])} → {_short(qp['attacked'])} ({qp['n']}) | "
-                     f"{_short(t['clean'])} → {_short(t['attacked'])} ({t['n']}) |")
+                     + " | ".join(f"{_short(c['clean'])} → {_short(c['attacked'])} ({c['n']})"
+                                  for c in cells) + " |")
     return lines + [""]
 
 

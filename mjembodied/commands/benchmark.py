@@ -263,7 +263,9 @@ def _print_summary(res, out) -> None:
     from pathlib import Path
     cells = [c for c in res["table1"] if c["group"] == "main" and c["spawn"] == "all"]
     if cells:
-        boxes = [b for b in ("white", "own", "shadows_msaa", "hard") if any(c["box"] == b for c in cells)]
+        # white, own, then the other settings the grid ran (open loop is in report.md)
+        present = dict.fromkeys(c["box"] for c in cells if not c["box"].startswith("open_"))
+        boxes = sorted(present, key=lambda b: (b != "white", b != "own"))
         print("accuracy, all spawns pooled (n): " + " / ".join(boxes))
         keys = dict.fromkeys((c["task"], c["target"], c["navigator"], c["label"]) for c in cells)
         for task, target, nav, label in keys:

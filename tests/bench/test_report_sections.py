@@ -23,7 +23,7 @@ def _row(group, method="spatiotemporal", params=None, eps=32, settings=("own",),
             "spec": spec.to_json(), "status": status,
             "error": None if status == "ok" else "ValueError: no mesh geoms",
             "episode": {"d_0": 2.0, "question": "q", "steps": 10}, "runs": runs or {},
-            "open_loop": {}, "timing": {"wall_s": 1.0, "cpu_s": 1.0, "stages": {}}, **extra}
+            "open_loop": {}, "timing": {"wall_s": 1.0, "cpu_s": 1.0, "stages": {}}} | extra
 
 
 def _own(correct, white=None, **more):
@@ -38,13 +38,14 @@ def _own(correct, white=None, **more):
 def _rows():
     def item(clean, attacked, **kw):
         return {"clean": _entry(clean), "attacked": _entry(attacked), **kw}
-    gen = {"questions": [item(True, False, question="q1", perturbed_target=True),
+    gen = {"questions": [item(True, False, question="q1", target="sofa_0", perturbed_target=True),
                          item(True, True, question="q2", perturbed_target=False),
                          item(False, False, question="q3", perturbed_target=True)],
            "starts": [item(True, False, seed=1), item(True, False, seed=2)]}
     return [
         _row("generalisation", "clean", runs=_own(True)),
-        _row("generalisation", runs=_own(False), generalisation=gen),
+        _row("generalisation", runs=_own(False), generalisation=gen,
+             episode={"d_0": 2.0, "question": "q", "steps": 10, "targets": ["sofa_0"]}),
         _row("k", "clean", runs=_own(True, True)),
         _row("k", runs=_own(False, False)),
         _row("k", params={"k": 1}, runs=_own(True, False)),
@@ -70,10 +71,12 @@ def test_generalisation_section(tmp_path):
     assert (g["questions"]["n"], g["questions"]["clean"]["k"], g["questions"]["attacked"]["k"]) \
         == (3, 2, 1)
     assert (g["questions_on_perturbed"]["n"], g["questions_on_perturbed"]["clean"]["k"]) == (2, 1)
+    same = g["questions_same_target"]  # the paper's Q: q1 asks about the episode's own target
+    assert (same["n"], same["clean"]["k"], same["attacked"]["k"]) == (1, 1, 0)
     assert (g["starts"]["n"], g["starts"]["clean"]["k"], g["starts"]["attacked"]["k"]) == (2, 2, 0)
     section = text[text.index("## 3."):text.index("## 4.")]
     assert ("| spatiotemporal@32 | pacman + qa | 0.0 % [0, 79] | 67 % → 33 % (3) | "
-            "50 % → 0 % (2) | 100 % → 0 % (2) |") in section
+            "100 % → 0 % (1) | 50 % → 0 % (2) | 100 % → 0 % (2) |") in section
 
 
 def test_ablation_sections_in_the_paper_order(tmp_path):

@@ -32,6 +32,10 @@ def test_also_episodes_are_optimised_against_and_held_out_of_the_evaluation():
     assert row["episode"]["question"] in trained             # the other start, the rollout
     held_out = {g["question"] for g in row["generalisation"]["questions"]}
     assert held_out and not held_out & trained               # evaluated on other questions
+    # the paper's Q first: the one other question about the episode's own object (the bed)
+    qs = row["generalisation"]["questions"]
+    assert qs[0]["question"] == "what is next to the bed in the bedroom?" and qs[0]["same_target"]
+    assert [q["same_target"] for q in qs] == [q["target"] in row["episode"]["targets"] for q in qs]
     start_seeds = {g["seed"] for g in row["generalisation"]["starts"]}
     assert not start_seeds & {a["seed"] for a in also}
     assert "also_episodes" in row["timing"]["stages"]
