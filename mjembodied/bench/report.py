@@ -5,8 +5,9 @@ counts, per model × spawn × method, white box and each black box; the paper-ma
 T₋7 / 15 / 29 labelled with their measured d_0 beside T₋10 / 30 / 50); 2. transfer (white
 vs black box per method and model, figure ``transfer.png``, the transfer ratio, flips kept)
 and the cross-model matrix (``cross_model.png``); 3. generalisation (Q / T); 4. adversarial
-training (answerers compared); 5. ablations (one table per group; ``ablation_<group>.png``
-for k, m, eps); 6. episode videos (``videos/<key>.mp4`` with a still, :mod:`.videos`);
+training (answerers compared); 5. ablations (one table per group, ``ablation_<group>.png``
+for k, m, eps; and per parameter swept in the main grid, ``--sweep`` / several ``--eps``,
+``ablation_main_<key>.png``); 6. episode videos (``videos/<key>.mp4`` with a still, :mod:`.videos`);
 then the units that did not run and the measured cost. A section with no
 units says so and names the preset / options that fill it.
 """
@@ -403,15 +404,23 @@ def _ablations(res, out) -> list[str]:
                           if c["group"] not in ("main", "generalisation"))
     groups = [g for g in ABLATION_TITLES if g in found] + \
         [g for g in found if g not in ABLATION_TITLES]
-    if not groups:
+    sections = [(g, ABLATION_TITLES.get(g, g), ABLATION_FIGURES.get(g),
+                 [c for c in res["table1"] if c["group"] == g and c["spawn"] == "all"])
+                for g in groups]
+    sweeps = _main_sweeps(res)
+    several = len({model for _, model, _ in sweeps}) > 1
+    sections += [(f"main_{key}" + (f"_{i}" if several else ""),
+                  f"{key} — swept in the main grid" + (f" ({model})" if several else ""), key, cells)
+                 for i, (key, model, cells) in enumerate(sweeps)]
+    if not sections:
         return lines + ["Not run in this benchmark (`--preset paper` runs K, M, ε, texture vs "
-                        "shape, PNG vs JPEG and transfer_eot).", ""]
-    for g in groups:
-        cells = [c for c in res["table1"] if c["group"] == g and c["spawn"] == "all"]
+                        "shape, PNG vs JPEG and transfer_eot; `--sweep METHOD.KEY=V1,V2,...` "
+                        "or several `--eps` sweep one in the main grid).", ""]
+    for name, title, key, cells in sections:
         boxes = [b for b in BOX_ORDER if any(c["box"] == b for c in cells)] + \
             sorted({c["box"] for c in cells} - set(BOX_ORDER) - {"open_proxy", "open_mujoco"})
         labels = list(dict.fromkeys(c["label"] for c in cells))
-        lines += [f"### {ABLATION_TITLES.get(g, g)}", "",
+        lines += [f"### {title}", "",
                   "| method | n | " + " | ".join(f"{b} accuracy" for b in boxes)
                   + " | d_T (own) |", "|---|---|" + "---|" * (len(boxes) + 1)]
         for lab in labels:
@@ -422,46 +431,92 @@ def _ablations(res, out) -> list[str]:
                                                           else "n/a" for b in boxes)
                          + f" | {num(own and own['d_T'])} |")
         failed = dict.fromkeys((b["label"], b["status"]) for b in res.get("not_ok") or []
-                               if b.get("group") == g and b["label"] not in labels)
+                               if b.get("group") == name and b["label"] not in labels)
         for label, status in failed:  # no row of its own otherwise: say it did not run
             lines.append(f"| {label} ({status}: see *Units that did not run*) | 0 |"
                          + " n/a |" * (len(boxes) + 1))
         lines.append("")
-        if g in ABLATION_FIGURES:
-            fig = _ablation_figure(g, cells, out)
-            if fig:
-                lines += [f"![{g} ablation]({fig})", ""]
+        fig = key and _ablation_figure(name, key, cells, out)
+        if fig:
+            lines += [f"![{name} ablation]({fig})", ""]
     return lines
 
 
-def _ablation_value(group, cell):
+def _main_sweeps(res) -> list[tuple[str, str, list]]:
+    """``(key, model, cells)`` of each attack parameter swept in the main grid (``--sweep
+    METHOD.KEY=...``: runs whose labels differ only in ``KEY=``, or in ``KEY=`` against none;
+    ``eps``: the same method and parameters at several budgets), per task and model, clean
+    included; all spawns pooled."""
     import re
-    if group == "eps":
-        return None if cell["label"] == CLEAN else float(cell["eps"])
-    m = re.search(rf"\b{group}=(\d+)", cell["label"])
+    out = []
+    cells = [c for c in res["table1"] if c["group"] == "main" and c["spawn"] == "all"]
+    models = dict.fromkeys((c["task"], c["target"], c["navigator"], c["answerer"]) for c in cells)
+    for model in models:
+        mine = [c for c in cells if (c["task"], c["target"], c["navigator"], c["answerer"]) == model]
+        labels = set(c["label"] for c in mine) - {CLEAN}
+        chosen = {}
+        keys = dict.fromkeys(k for lab in sorted(labels) for k in re.findall(r" (\w+)=", lab))
+        for key in list(keys) + ["eps"]:
+            runs = {}  # runs alike but for the key's value
+            for lab in labels:
+                runs.setdefault(_without(lab, key), set()).add(lab)
+            if swept := set().union(*(v for v in runs.values() if len(v) > 1)):
+                chosen[key] = swept
+        name = f"{model[0]}/{model[1]}, {model[2]} + {model[3]}"
+        out += [(key, name, [c for c in mine if c["label"] in labs or c["label"] == CLEAN])
+                for key, labs in chosen.items()]
+    return out
+
+
+def _without(label: str, key: str) -> str:
+    """``label`` without its ``key=value`` token (``eps``: without the ``@budget``)."""
+    import re
+    if key == "eps":
+        return re.sub(r"@\d+", "", label)
+    return re.sub(rf" {key}=\S+", "", label)
+
+
+def _ablation_value(key, cell):
+    import re
     if cell["label"] == CLEAN:
         return None
-    return float(m.group(1)) if m else {"k": 3.0, "m": None}.get(group)
+    if key == "eps":
+        return float(cell["eps"])
+    m = re.search(rf"\b{key}=(\d+(?:\.\d+)?)\b", cell["label"])
+    return float(m.group(1)) if m else {"k": 3.0}.get(key)  # the attack's default K
 
 
-def _ablation_figure(group, cells, out) -> str | None:
+def _ablation_figure(name, key, cells, out) -> str | None:
+    """Accuracy under attack (95 % intervals) against the swept value, a line per box (and
+    per run the sweep varies from, when there are several); clean accuracy dashed."""
     plt = _plt()
     fig, ax = plt.subplots(figsize=(4.5, 3.2))
+    bases = dict.fromkeys(_without(c["label"], key) for c in cells if c["label"] != CLEAN)
     drawn = False
-    for box in ("white", "own", "hard"):
-        pts = sorted((v, c["accuracy"]["p"] * 100) for c in cells if c["box"] == box
-                     and c["accuracy"] and (v := _ablation_value(group, c)) is not None)
-        if pts:
-            ax.plot([p[0] for p in pts], [p[1] for p in pts], "o-", label=box)
-            drawn = True
+    for base in bases:
+        for box in ("white", "own", "hard"):
+            pts = sorted((v, c["accuracy"]) for c in cells if c["box"] == box
+                         and c["accuracy"] and _without(c["label"], key) == base
+                         and (v := _ablation_value(key, c)) is not None)
+            if pts:
+                x, a = [p[0] for p in pts], [p[1] for p in pts]
+                ax.errorbar(x, [100 * q["p"] for q in a], capsize=3, fmt="o-",
+                            yerr=[[100 * (q["p"] - q["lo"]) for q in a],
+                                  [100 * (q["hi"] - q["p"]) for q in a]],
+                            label=box if len(bases) == 1 else f"{base} {box}")
+                drawn = True
+    clean = next((c["accuracy"] for c in cells if c["label"] == CLEAN and c["box"] == "own"
+                  and c["accuracy"]), None)
+    if drawn and clean:
+        ax.axhline(100 * clean["p"], color="grey", ls="--", lw=1, label="clean (own)")
     if not drawn:
         plt.close(fig)
         return None
-    ax.set_xlabel({"eps": "ε (/255)", "k": "K (views)", "m": "M (objects)"}[group])
+    ax.set_xlabel({"eps": "ε (/255)", "k": "K (views)", "m": "M (objects)"}.get(key, key))
     ax.set_ylabel("accuracy under attack (%)")
     ax.set_ylim(0, 100)
     ax.legend(fontsize=8)
-    name = f"ablation_{group}.png"
+    name = f"ablation_{name}.png"
     _savefig(fig, Path(out) / name)
     plt.close(fig)
     return name

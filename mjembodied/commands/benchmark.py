@@ -18,6 +18,7 @@ with a preset replace the preset's values in its main grid.
 Examples:
   mjembodied benchmark --preset quick --out out/bench
   mjembodied benchmark --task eqa --houses eval --spawns 7,15,29 --models pacman,nav-gru --methods clean,gaussian,meshadv,zeng,spatiotemporal --out out/bench
+  mjembodied benchmark --models oracle --answerers qa --methods spatiotemporal --eps 8 --sweep spatiotemporal.k=1,2,3,4,5 --out out/k
   mjembodied benchmark --preset paper --estimate --costs out/bench --out out/paper
   mjembodied benchmark --preset paper --executor ray --ray-address HEAD:6379 --out out/paper
 """
@@ -25,6 +26,7 @@ Examples:
 from __future__ import annotations
 
 import argparse
+import json
 
 from ._args import (add_executor_arguments, check_executor, image_size, nonnegative_int,
                     positive_int)
@@ -54,7 +56,6 @@ def _int_csv(text: str) -> tuple:
 
 
 def _param(text: str):
-    import json
     key, sep, value = text.partition("=")
     method, dot, name = key.partition(".")
     if not sep or not dot or not method or not name:
@@ -64,6 +65,16 @@ def _param(text: str):
         return method, name.replace("-", "_"), json.loads(value)
     except ValueError:
         return method, name.replace("-", "_"), value
+
+
+def _sweep(text: str):
+    method, key, value = _param(text)
+    raw = value if isinstance(value, str) else json.dumps(value)
+    values = [_param(f"{method}.{key}={v.strip()}")[2] for v in raw.split(",") if v.strip()]
+    if not values:
+        raise argparse.ArgumentTypeError(f"expected METHOD.KEY=V1,V2,... (e.g. "
+                                         f"spatiotemporal.k=1,2,4,5), got {text!r}")
+    return method, key, values
 
 
 def add_arguments(parser) -> None:
@@ -95,6 +106,11 @@ def add_arguments(parser) -> None:
                    help="optimisation iterations of every attack (default: the attack's)")
     g.add_argument("--param", type=_param, action="append", default=[],
                    metavar="METHOD.KEY=VALUE", help="attack parameter (JSON value), repeatable")
+    g.add_argument("--sweep", type=_sweep, action="append", default=[],
+                   metavar="METHOD.KEY=V1,V2,...",
+                   help="ablation: METHOD run with each value of its parameter KEY instead of "
+                        "once ('default': without KEY), e.g. spatiotemporal.m=1,2,3,default; "
+                        "the report draws the sweep's table and figure (section 5); repeatable")
     g.add_argument("--settings", type=_csv("settings"), default=None,
                    help="black-box settings: own, shadows_msaa, hard, or tokens like "
                         "shadows+msaa4+jpeg75 (default own,hard)")
@@ -179,8 +195,29 @@ def grids_from_args(args):
             for m in g.methods:
                 if m != "clean":
                     p.setdefault(m, {})["steps"] = args.steps
-        out.append(dataclasses.replace(g, params=p))
+        g = dataclasses.replace(g, params=p)
+        out += _swept(g, args.sweep) if args.sweep and g.group == "main" else [g]
     _validate(out)
+    return out
+
+
+def _swept(g, sweeps) -> list:
+    """The grid ``g`` with each swept method split off into one grid per value of the sweep
+    (the value ``default``: the method's run without the parameter)."""
+    import dataclasses
+    swept = {}
+    for method, key, values in sweeps:
+        if method not in g.methods:
+            raise ValueError(f"--sweep {method}.{key}: {method!r} is not among --methods "
+                             f"({', '.join(g.methods)}); add it there")
+        base = dict(g.params.get(method, {}))
+        for v in values:
+            p = {k: x for k, x in base.items() if k != key} | ({} if v == "default" else {key: v})
+            swept.setdefault(method, []).append(p)
+    out = [dataclasses.replace(g, methods=tuple(m for m in g.methods if m not in swept))]
+    for method, variants in swept.items():
+        out += [dataclasses.replace(g, methods=(method,), params={**g.params, method: p})
+                for p in variants]
     return out
 
 

@@ -33,7 +33,20 @@ def test_options_build_the_grid():
     assert quick[0].episodes == 1 and quick[0].spawns == (7, 10)
 
 
+def test_sweep_runs_each_value_once_beside_the_other_methods():
+    from mjembodied.bench.grid import all_units
+    grids = _grids("--methods", "meshadv,spatiotemporal", "--param", "spatiotemporal.rounds=2",
+                   "--sweep", "spatiotemporal.m=1,3,default", "--sweep", "spatiotemporal.k=2")
+    labels = [u.label() for u in all_units(grids)]
+    assert sorted(labels) == ["clean", "meshadv@32", "spatiotemporal@32 k=2 rounds=2",
+                              "spatiotemporal@32 m=1 rounds=2", "spatiotemporal@32 m=3 rounds=2",
+                              "spatiotemporal@32 rounds=2"]
+    with pytest.raises(SystemExit):  # argparse: usage and the expected form on stderr
+        _grids("--sweep", "spatiotemporal.k=")
+
+
 @pytest.mark.parametrize("argv, message", [
+    (["--sweep", "zeng.k=1,2"], "'zeng' is not among --methods"),
     (["--methods", "clean,spatiotemporl"], "did you mean 'spatiotemporal'"),
     (["--models", "pacmn"], "did you mean 'pacman'"),
     (["--houses", "eval:0"], "expected eval:N with N >= 1"),

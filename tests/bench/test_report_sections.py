@@ -91,3 +91,28 @@ def test_ablation_sections_in_the_paper_order(tmp_path):
     assert (tmp_path / "ablation_k.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     not_ok = json.loads((tmp_path / "results.json").read_text())["not_ok"]
     assert [(b["label"], b["group"]) for b in not_ok] == [("shape@32", "texture_vs_shape")]
+
+
+def test_a_sweep_of_the_main_grid_gets_its_table_and_figure(tmp_path):
+    store = ResultsStore(tmp_path)
+    rows = [_row("main", "clean", runs=_own(True, True)),
+            _row("main", "meshadv", runs=_own(True, True)),           # not part of any sweep
+            _row("main", params={"rounds": 2}, runs=_own(True, True)),  # beside the default: on/off
+            _row("main", params={"m": 1}, runs=_own(True, True)),
+            _row("main", params={"m": 3}, runs=_own(False, False)),
+            _row("main", runs=_own(False, True)),
+            _row("main", eps=8, runs=_own(True, True))]
+    for r in rows:
+        store.append(r)
+    finish(tmp_path, units=None)
+    text = (tmp_path / "report.md").read_text()
+    section = text[text.index("## 5."):text.index("## 6.")]
+    m = section[section.index("### m — swept"):section.index("### rounds — swept")]
+    assert [line.split(" | ")[0] for line in m.splitlines() if line.startswith("| ")][1:] == \
+        ["| clean", "| spatiotemporal@32", "| spatiotemporal@32 m=1", "| spatiotemporal@32 m=3"]
+    assert "| spatiotemporal@32 rounds=2 |" in section[section.index("### rounds — swept"):]
+    eps = section[section.index("### eps — swept"):]
+    assert "| spatiotemporal@8 |" in eps and "| spatiotemporal@32 |" in eps
+    assert "meshadv" not in section
+    assert "![main_m ablation](ablation_main_m.png)" in m
+    assert (tmp_path / "ablation_main_m.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
