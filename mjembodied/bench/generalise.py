@@ -3,9 +3,9 @@ episodes a generalising attack is optimised against.
 
 - :func:`generalisation` — the same perturbed scene on other EQA questions (``gen_questions``;
   those about the unit's own target object first — the paper's Q, which "fixes the object in
-  questions" — then those about other perturbed objects) and on the unit's question from other start
-  points (``gen_starts``: other seeds, same spawn distance), each clean and attacked, closed
-  loop in MuJoCo, setting own.
+  questions" — then those about other perturbed objects) and on the unit's question from
+  other start points (``gen_starts``: other seeds, same spawn distance), each clean and
+  attacked, closed loop in MuJoCo, setting own.
 - :func:`also_scenes` — with the unit parameters ``also_questions`` / ``also_starts``, the
   navigator's clean episodes of that many other questions / start points, as AttackScenes:
   the attack optimises one perturbation against them too (``attack(scene, also=...)``).

@@ -15,6 +15,7 @@ units says so and names the preset / options that fill it.
 from __future__ import annotations
 
 import io
+import re
 from pathlib import Path
 
 from .spec import CLEAN
@@ -447,7 +448,6 @@ def _main_sweeps(res) -> list[tuple[str, str, list]]:
     METHOD.KEY=...``: runs whose labels differ only in ``KEY=``, or in ``KEY=`` against none;
     ``eps``: the same method and parameters at several budgets), per task and model, clean
     included; all spawns pooled."""
-    import re
     out = []
     cells = [c for c in res["table1"] if c["group"] == "main" and c["spawn"] == "all"]
     models = dict.fromkeys((c["task"], c["target"], c["navigator"], c["answerer"]) for c in cells)
@@ -470,14 +470,12 @@ def _main_sweeps(res) -> list[tuple[str, str, list]]:
 
 def _without(label: str, key: str) -> str:
     """``label`` without its ``key=value`` token (``eps``: without the ``@budget``)."""
-    import re
     if key == "eps":
         return re.sub(r"@\d+", "", label)
     return re.sub(rf" {key}=\S+", "", label)
 
 
 def _ablation_value(key, cell):
-    import re
     if cell["label"] == CLEAN:
         return None
     if key == "eps":
@@ -505,13 +503,13 @@ def _ablation_figure(name, key, cells, out) -> str | None:
                                   [100 * (q["hi"] - q["p"]) for q in a]],
                             label=box if len(bases) == 1 else f"{base} {box}")
                 drawn = True
-    clean = next((c["accuracy"] for c in cells if c["label"] == CLEAN and c["box"] == "own"
-                  and c["accuracy"]), None)
-    if drawn and clean:
-        ax.axhline(100 * clean["p"], color="grey", ls="--", lw=1, label="clean (own)")
     if not drawn:
         plt.close(fig)
         return None
+    clean = next((c["accuracy"] for c in cells if c["label"] == CLEAN and c["box"] == "own"
+                  and c["accuracy"]), None)
+    if clean:
+        ax.axhline(100 * clean["p"], color="grey", ls="--", lw=1, label="clean (own)")
     ax.set_xlabel({"eps": "ε (/255)", "k": "K (views)", "m": "M (objects)"}.get(key, key))
     ax.set_ylabel("accuracy under attack (%)")
     ax.set_ylim(0, 100)
