@@ -300,9 +300,9 @@ def _print_summary(res, out) -> None:
     from pathlib import Path
     cells = [c for c in res["table1"] if c["group"] == "main" and c["spawn"] == "all"]
     if cells:
-        # white, own, then the other settings the grid ran (open loop is in report.md)
+        from ..bench.report import BOX_ORDER  # then the other settings; open loop: report.md
         present = dict.fromkeys(c["box"] for c in cells if not c["box"].startswith("open_"))
-        boxes = sorted(present, key=lambda b: (b != "white", b != "own"))
+        boxes = [b for b in BOX_ORDER if b in present] + [b for b in present if b not in BOX_ORDER]
         print("accuracy, all spawns pooled (n): " + " / ".join(boxes))
         keys = dict.fromkeys((c["task"], c["target"], c["navigator"], c["label"]) for c in cells)
         for task, target, nav, label in keys:
