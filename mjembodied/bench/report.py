@@ -32,6 +32,7 @@ BOX_TITLES = {
     "open_mujoco": "open loop, MuJoCo — the victim on MuJoCo re-renders of the recorded views",
 }
 BOX_ORDER = ("white", "own", "shadows_msaa", "hard")
+
 ABLATION_FIGURES = {"k": "k", "m": "m", "eps": "eps"}
 ABLATION_TITLES = {  # the paper's order; other groups follow under their own names
     "k": "K — views attacked (spatiotemporal k)",
@@ -45,6 +46,14 @@ TASK_TITLES = {("eqa", "qa"): "EQA, attack on the answer (QA)",
                ("eqa", "nav"): "EQA, attack on navigation",
                ("evr", "evr"): "EVR, attack on recognition",
                ("objectnav", "nav"): "ObjectNav, attack on navigation"}
+
+
+def closed_loop_boxes(cells) -> list[str]:
+    """The closed-loop boxes of ``cells`` in table order: BOX_ORDER, then the other settings
+    sorted (the open-loop boxes left out)."""
+    present = {c["box"] for c in cells}
+    return [b for b in BOX_ORDER if b in present] + \
+        sorted(present - set(BOX_ORDER) - {"open_proxy", "open_mujoco"})
 
 
 def pct(a) -> str:
@@ -136,8 +145,7 @@ def _table1(res) -> list[str]:
     for (task, target), models in by.items():
         lines += [f"### {TASK_TITLES.get((task, target), f'{task}, target {target}')}", ""]
         for (nav, ans), cs in models.items():
-            boxes = [b for b in BOX_ORDER if any(c["box"] == b for c in cs)] + \
-                sorted({c["box"] for c in cs} - set(BOX_ORDER) - {"open_proxy", "open_mujoco"})
+            boxes = closed_loop_boxes(cs)
             for box in boxes:
                 sub = [c for c in cs if c["box"] == box]
                 lines += [f"**{nav} + {ans or 'no answerer'} — {BOX_TITLES.get(box, 'black box — ' + box)}**", "",
@@ -418,8 +426,7 @@ def _ablations(res, out) -> list[str]:
                         "shape, PNG vs JPEG and transfer_eot; `--sweep METHOD.KEY=V1,V2,...` "
                         "or several `--eps` sweep one in the main grid).", ""]
     for name, title, key, cells in sections:
-        boxes = [b for b in BOX_ORDER if any(c["box"] == b for c in cells)] + \
-            sorted({c["box"] for c in cells} - set(BOX_ORDER) - {"open_proxy", "open_mujoco"})
+        boxes = closed_loop_boxes(cells)
         labels = list(dict.fromkeys(c["label"] for c in cells))
         lines += [f"### {title}", "",
                   "| method | n | " + " | ".join(f"{b} accuracy" for b in boxes)

@@ -300,9 +300,8 @@ def _print_summary(res, out) -> None:
     from pathlib import Path
     cells = [c for c in res["table1"] if c["group"] == "main" and c["spawn"] == "all"]
     if cells:
-        from ..bench.report import BOX_ORDER  # then the other settings; open loop: report.md
-        present = dict.fromkeys(c["box"] for c in cells if not c["box"].startswith("open_"))
-        boxes = [b for b in BOX_ORDER if b in present] + [b for b in present if b not in BOX_ORDER]
+        from ..bench.report import closed_loop_boxes  # open loop: report.md
+        boxes = closed_loop_boxes(cells)
         print("accuracy, all spawns pooled (n): " + " / ".join(boxes))
         keys = dict.fromkeys((c["task"], c["target"], c["navigator"], c["label"]) for c in cells)
         for task, target, nav, label in keys:
