@@ -54,6 +54,11 @@ Method:
 8. Optional realism terms, off by default: ``tv`` (total variation of δ) and ``palette``
    (distance to the house's ``house.json`` palette, else the generator's), both weights on
    the loss.
+9. ``feature`` (beyond the paper, default 0): a question-agnostic term, ``feature`` times the
+   mean cosine similarity of the victim encoder's features of every view the loss shades
+   (after the transfer augmentation) to those of the same view's clean render. Lowering it
+   changes what the views *show* rather than one answer, so that other questions about the
+   same scene flip too (the paper's generalisation Q); it reads nothing of those questions.
 
 All views and EOT samples of an iteration go through one ``proxy.shade`` on cached
 G-buffers and one victim encoder pass (views shared by samples are encoded once).
@@ -110,7 +115,7 @@ DEFAULTS = {
     "eot_min_share": 0.002, "jitter": 2, "jitter_xy": 0.05, "jitter_yaw": 4.0,
     "eot_batch": 8, "transfer_eot": False, "jpeg_quality": 75, "tv": 0.0, "palette": 0.0,
     "batch_views": True, "normalise": "rms", "rest_refresh": None, "structure": True,
-    "kappa": None,
+    "kappa": None, "feature": 0.0,
 }
 
 
@@ -131,7 +136,8 @@ class SpatiotemporalAttack(Attack):
     re-rendered (None: every iteration when there are at most 4, else every 4th — the
     navigator reads every step of the trajectory); ``structure`` (default True) also
     perturbs the floor, wall and ceiling textures seen in the selected views; ``kappa``
-    floors the margin loss at −kappa (None: no floor). ``attack(scene, also=[...])``
+    floors the margin loss at −kappa (None: no floor); ``feature`` weighs the encoder-feature
+    similarity to the clean views (0: off; see the module docstring). ``attack(scene, also=[...])``
     optimises against further episodes of the house too (see the module docstring).
     """
 
@@ -160,6 +166,8 @@ class SpatiotemporalAttack(Attack):
             raise ValueError(f"normalise must be 'rms' or 'max', got {p['normalise']!r}")
         if float(p["lr"]) <= 0:
             raise ValueError(f"lr must be > 0, got {p['lr']}")
+        if float(p["feature"]) < 0:
+            raise ValueError(f"feature (the feature-similarity weight) must be >= 0, got {p['feature']}")
 
     # ----------------------------------------------------------------------------------
     def forward(self, scene, gen: torch.Generator, also=()) -> Perturbation:
@@ -504,6 +512,7 @@ class _Term:
             (1 if len(self.dirty) <= 4 else 4)
         self.rest: dict = {}
         self.clean_img: dict = {}
+        self.clean_feats: dict = {}
         self.gaps = attack._gaps(scene, transfer, steps, self.top_pos, self.base_gb, pool,
                                  self.clean_img) \
             if transfer is not None and transfer.gap_prob > 0 else None
@@ -555,9 +564,23 @@ class _Term:
         t2 = time.perf_counter()
         ref = torch.cat([a._clean_render(scene, gb, self.clean_img) for gb in gbs])
         per = torch.sqrt(((imgs - ref) ** 2).mean(dim=(1, 2, 3)) + 1e-12).mean()
+        if float(p["feature"]) > 0:
+            adv = adv + float(p["feature"]) * self._similarity(feats, gbs, ref)
         profile["proxy"] += t1 - t0
         profile["victim"] += t2 - t1
         return adv, per, prob, imgs
+
+    def _similarity(self, feats, gbs, ref) -> torch.Tensor:
+        """Mean cosine similarity of ``feats`` (one row per view in ``gbs``) to the victim's
+        features of those views' clean renders ``ref`` (encoded once per view)."""
+        todo = [i for i, gb in enumerate(gbs) if id(gb) not in self.clean_feats]
+        if todo:
+            with torch.no_grad():
+                enc = self.objective.encode(ref[todo])
+            for j, i in enumerate(todo):
+                self.clean_feats[id(gbs[i])] = enc[j]
+        clean = torch.stack([self.clean_feats[id(gb)] for gb in gbs])
+        return torch.nn.functional.cosine_similarity(feats, clean, dim=1).mean()
 
 
 def _grad_norm(grads, how: str) -> float:

@@ -11,7 +11,9 @@ the scene's textures:
   defined on images.
 * AT: untargeted L∞ PGD (Madry et al. 2018) on the frames, ``steps`` signed-gradient steps of
   ``alpha`` (default ``2.5·ε / steps``) from a uniform random start in the ε-ball, raising the
-  cross-entropy of the true answer, with the model in eval mode. Under MuJoCo's modulate
+  cross-entropy of the true answer, with the model in eval mode. With ``eps_start`` the
+  training radius ramps linearly from ``eps_start`` to ``eps`` over the first pass (an ε
+  curriculum); validation always attacks at ``eps``. Under MuJoCo's modulate
   shading a texel change of ε moves a textured pixel by at most ε, so this ball contains
   every texture attack of the same ε (and much more: every pixel, also walls). It is a
   documented stand-in for texture PGD through the proxy: the training shards keep frames but
@@ -53,7 +55,8 @@ class RobustRecipe:
 
     ``mode``: ``"noise"`` (GT) or ``"adversarial"`` (AT); ``sigma``: GT's noise std (frame
     units); ``eps`` / ``steps`` / ``alpha``: AT's L∞ radius (in [0, 1] units), PGD steps and
-    step size (None: ``2.5·eps/steps``); ``share``: weight of the perturbed copies' loss
+    step size (None: ``2.5·eps/steps``); ``eps_start``: the training radius at the first batch,
+    ramped linearly to ``eps`` over the first pass (None: ``eps`` throughout); ``share``: weight of the perturbed copies' loss
     (0.5 = the paper's equal numbers of clean and perturbed examples); ``heads_only``: keep
     the encoder frozen; ``lr``, ``weight_decay``, ``batch`` (clean examples a batch; each
     gets one perturbed copy); ``max_clean_drop``: the clean validation accuracy an epoch may
@@ -65,6 +68,7 @@ class RobustRecipe:
     eps: float = 32 / 255
     steps: int = 2
     alpha: float | None = None
+    eps_start: float | None = None
     share: float = 0.5
     heads_only: bool = False
     lr: float = 1e-4
@@ -83,6 +87,9 @@ class RobustRecipe:
                 raise ValueError(f"adversarial eps is in [0, 1] frame units (32/255 = {32 / 255:.4f}), got {self.eps}")
             if self.steps < 1:
                 raise ValueError(f"adversarial training needs at least one PGD step, got {self.steps}")
+            if self.eps_start is not None and not 0 < self.eps_start <= self.eps:
+                raise ValueError(f"the curriculum's eps_start must be in (0, eps = {self.eps:.4f}], "
+                                 f"got {self.eps_start}")
         if self.checks_per_pass < 1:
             raise ValueError(f"checks_per_pass must be >= 1, got {self.checks_per_pass}")
         if not 0 < self.share <= 1:
@@ -91,6 +98,17 @@ class RobustRecipe:
     @property
     def step_size(self) -> float:
         return self.alpha if self.alpha is not None else 2.5 * self.eps / self.steps
+
+    def at(self, progress: float) -> "RobustRecipe":
+        """The recipe at ``progress`` passes into training: the curriculum's radius (and the
+        step size that goes with it) then; itself without a curriculum or after the first
+        pass."""
+        if self.mode != "adversarial" or self.eps_start is None or progress >= 1:
+            return self
+        from dataclasses import replace
+        eps = self.eps_start + (self.eps - self.eps_start) * max(float(progress), 0.0)
+        alpha = None if self.alpha is None else self.alpha * eps / self.eps
+        return replace(self, eps=eps, alpha=alpha, eps_start=None)
 
     @property
     def name(self) -> str:
@@ -250,7 +268,8 @@ def finetune(model, train: FrameExamples, val: FrameExamples | None, recipe: Rob
         for i in range(0, len(order), recipe.batch):
             idx = order[i:i + recipe.batch]
             x, tokens, y = train.frames(idx), train.tokens[idx], train.labels[idx]
-            xp = perturb(model, recipe, x, tokens, y, gen)
+            now = recipe.at((epoch + i / max(len(order), 1)) / chunks)
+            xp = perturb(model, now, x, tokens, y, gen)
             logits = model.logits(torch.cat([x, xp]), torch.cat([tokens, tokens]))
             lc, lp = logits[:len(idx)], logits[len(idx):]
             loss = (1 - recipe.share) * F.cross_entropy(lc, y) + recipe.share * F.cross_entropy(lp, y)

@@ -87,6 +87,10 @@ def add_arguments(parser) -> None:
                              "trained; writes OUT/qa-at.pt")
     robust.add_argument("--adv-eps", type=float, default=32.0, help="AT: L-inf radius in /255 units (default 32)")
     robust.add_argument("--adv-steps", type=int, default=2, help="AT: PGD steps per batch (default 2)")
+    robust.add_argument("--adv-eps-start", type=float, metavar="E",
+                        help="AT: an epsilon curriculum, the training radius ramping linearly from E "
+                             "(/255) to --adv-eps over the first pass (default: --adv-eps throughout; "
+                             "validation always attacks at --adv-eps)")
     robust.add_argument("--heads-only", action="store_true",
                         help="GT/AT: keep the visual encoder frozen (default: fine-tune it too)")
     parser.add_argument("--seed", type=int, default=0, help="seed for every random choice")
@@ -146,10 +150,14 @@ def robust_recipe(args) -> dict | None:
         raise ValueError(f"--noise-sigma must be > 0 (the paper's GT uses 0.38), got {noise}")
     if adversarial and args.adv_steps < 1:
         raise ValueError(f"--adv-steps must be >= 1, got {args.adv_steps}")
+    start = getattr(args, "adv_eps_start", None)
+    if start is not None and not (adversarial and 0 < start <= args.adv_eps):
+        raise ValueError(f"--adv-eps-start is the AT curriculum's first radius, in (0, --adv-eps = "
+                         f"{args.adv_eps:g}] /255, with --adversarial; got {start:g}")
     if noise is not None:
         return {"mode": "noise", "sigma": noise, "heads_only": args.heads_only}
     return {"mode": "adversarial", "eps": args.adv_eps / 255, "steps": args.adv_steps,
-            "heads_only": args.heads_only}
+            "eps_start": None if start is None else start / 255, "heads_only": args.heads_only}
 
 
 def run(args) -> int:

@@ -177,9 +177,27 @@ def test_recipe_and_cli_refuse_what_cannot_work():
     RobustRecipe(**at)
     for argv, match in [(("nav", "--adversarial"), "train qa"), (("qa", "--adversarial", "--noise-sigma", "0.3"), "one of"),
                         (("qa", "--model", "qa-question-only", "--adversarial"), "fine-tune qa"),
-                        (("qa", "--adversarial", "--adv-eps", "0"), "/255"), (("qa", "--noise-sigma", "0"), "> 0")]:
+                        (("qa", "--adversarial", "--adv-eps", "0"), "/255"), (("qa", "--noise-sigma", "0"), "> 0"),
+                        (("qa", "--adversarial", "--adv-eps-start", "40"), "curriculum"),
+                        (("qa", "--noise-sigma", "0.3", "--adv-eps-start", "8"), "curriculum")]:
         with pytest.raises(ValueError, match=match):
             recipe(*argv)
+
+
+def test_the_eps_curriculum_ramps_over_the_first_pass_only():
+    from mjembodied.commands.train import add_arguments, robust_recipe
+    parser = argparse.ArgumentParser()
+    add_arguments(parser)
+    spec = robust_recipe(parser.parse_args(["qa", "--adversarial", "--adv-eps-start", "8", "--adv-steps", "7",
+                                            "--out", "x"]))
+    r = RobustRecipe(**spec)
+    assert r.at(0).eps == pytest.approx(8 / 255) and r.at(0.5).eps == pytest.approx(20 / 255)
+    assert r.at(1) is r and r.at(2.5) is r and r.eps == 32 / 255
+    assert r.at(0).step_size == pytest.approx(2.5 * (8 / 255) / 7)   # the step follows the radius
+    plain = RobustRecipe(mode="adversarial")
+    assert plain.at(0) is plain
+    with pytest.raises(ValueError, match="eps_start"):
+        RobustRecipe(mode="adversarial", eps=16 / 255, eps_start=20 / 255)
 
 
 SHIPPED = [n for n in ("qa-gt", "qa-at") if agents.checkpoint_path(n).is_file()]

@@ -106,3 +106,26 @@ def test_kappa_floors_the_margin(two):
     floored = attacks.get("spatiotemporal", kappa=0.0, **kw)(a, evaluate=False)
     assert _p(a, free) < _p(a, floored)
     assert free.loss[:2] == floored.loss[:2]                 # the same until the floor is hit
+
+
+def _feature_similarity(scene, result) -> float:
+    """Mean cosine similarity of the victim encoder's features of the read views, rendered
+    with the result's textures, to those of the clean proxy renders."""
+    tex = {n: torch.from_numpy(t.astype(np.float32) / 255) for n, t in result.textures.items()}
+    with torch.no_grad():
+        clean = scene.victim.encode(scene.render_proxy()).flatten(1)
+        adv = scene.victim.encode(scene.render_proxy(tex)).flatten(1)
+    return float(torch.nn.functional.cosine_similarity(adv, clean, dim=1).mean())
+
+
+def test_the_feature_term_moves_what_the_views_show(two):
+    """``feature`` > 0 pushes the encoder's features of the views away from the clean ones
+    (question-agnostic), beyond what flipping the one answer does, still flipping it."""
+    a, _b = two
+    kw = dict(eps=32 / 255, steps=12, seed=0, **SMALL)
+    plain = attacks.get("spatiotemporal", **kw)(a, evaluate=False)
+    moved = attacks.get("spatiotemporal", feature=10.0, **kw)(a, evaluate=False)
+    assert _feature_similarity(a, moved) < _feature_similarity(a, plain) - 0.02
+    assert _p(a, moved) < float(a.victim_loss(a.frames[a.steps_used][None])[0])
+    with pytest.raises(ValueError, match="feature"):
+        attacks.get("spatiotemporal", feature=-1.0)
