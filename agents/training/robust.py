@@ -32,7 +32,7 @@ that lose at most ``max_clean_drop`` clean validation accuracy against the initi
 from __future__ import annotations
 
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -105,7 +105,6 @@ class RobustRecipe:
         pass."""
         if self.mode != "adversarial" or self.eps_start is None or progress >= 1:
             return self
-        from dataclasses import replace
         eps = self.eps_start + (self.eps - self.eps_start) * max(float(progress), 0.0)
         alpha = None if self.alpha is None else self.alpha * eps / self.eps
         return replace(self, eps=eps, alpha=alpha, eps_start=None)
