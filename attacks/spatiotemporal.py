@@ -137,8 +137,9 @@ class SpatiotemporalAttack(Attack):
     navigator reads every step of the trajectory); ``structure`` (default True) also
     perturbs the floor, wall and ceiling textures seen in the selected views; ``kappa``
     floors the margin loss at −kappa (None: no floor); ``feature`` weighs the encoder-feature
-    similarity to the clean views (0: off; see the module docstring). ``attack(scene, also=[...])``
-    optimises against further episodes of the house too (see the module docstring).
+    similarity to the clean views (0: off; see the module docstring).
+    ``attack(scene, also=[...])`` optimises against further episodes of the house too (see
+    the module docstring).
     """
 
     name = "spatiotemporal"

@@ -55,11 +55,12 @@ class RobustRecipe:
 
     ``mode``: ``"noise"`` (GT) or ``"adversarial"`` (AT); ``sigma``: GT's noise std (frame
     units); ``eps`` / ``steps`` / ``alpha``: AT's L∞ radius (in [0, 1] units), PGD steps and
-    step size (None: ``2.5·eps/steps``); ``eps_start``: the training radius at the first batch,
-    ramped linearly to ``eps`` over the first pass (None: ``eps`` throughout); ``share``: weight of the perturbed copies' loss
-    (0.5 = the paper's equal numbers of clean and perturbed examples); ``heads_only``: keep
-    the encoder frozen; ``lr``, ``weight_decay``, ``batch`` (clean examples a batch; each
-    gets one perturbed copy); ``max_clean_drop``: the clean validation accuracy an epoch may
+    step size (None: ``2.5·eps/steps``); ``eps_start``: the training radius at the first
+    batch, ramped linearly to ``eps`` over the first pass (None: ``eps`` throughout);
+    ``share``: weight of the perturbed copies' loss (0.5 = the paper's equal numbers of
+    clean and perturbed examples); ``heads_only``: keep the encoder frozen; ``lr``,
+    ``weight_decay``, ``batch`` (clean examples a batch; each gets one perturbed copy);
+    ``max_clean_drop``: the clean validation accuracy an epoch may
     lose against the initial model and still be kept; ``checks_per_pass``: validations (and
     candidate weights for selection) per pass over the training data."""
 

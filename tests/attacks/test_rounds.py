@@ -120,7 +120,8 @@ def _feature_similarity(scene, result) -> float:
 
 def test_the_feature_term_moves_what_the_views_show(two):
     """``feature`` > 0 pushes the encoder's features of the views away from the clean ones
-    (question-agnostic), beyond what flipping the one answer does, still flipping it."""
+    (question-agnostic), beyond what attacking the one answer does, and still lowers that
+    answer's probability."""
     a, _b = two
     kw = dict(eps=32 / 255, steps=12, seed=0, **SMALL)
     plain = attacks.get("spatiotemporal", **kw)(a, evaluate=False)
