@@ -7,13 +7,14 @@ each row as it finishes, then writes the episode videos of a few units (``out/vi
 :mod:`.videos`), ``out/results.json`` and ``out/report.md`` with its figures (:mod:`.report`).
 A write that fails (a full disk) stops the run with a :class:`~.store.ResultsWriteError`
 naming the file; Ctrl-C stops it with the finished rows stored and the workers ended: either
-way the same call resumes. The bar counts units and shows a cost-weighted ETA: remaining
-units × the mean wall time of finished units of the same method (over this folder's rows).
+way the same call resumes. The bar counts units and shows a cost-weighted ETA: the
+remaining units' CPU cost by :func:`~.estimate.estimate`'s model (attack iterations, closed-loop
+runs and episode length growing with the spawn) calibrated on this folder's finished rows,
+times their measured wall ÷ modelled cost (how loaded the machine is), ÷ the workers.
 """
 
 from __future__ import annotations
 
-import collections
 import sys
 import time
 from pathlib import Path
@@ -44,29 +45,31 @@ def read_plan(out) -> tuple[list[UnitSpec] | None, dict]:
 
 
 class _Eta:
-    """Remaining wall time ≈ Σ over remaining units of their method's mean unit time / workers."""
+    """Remaining wall time: :func:`~.estimate.estimate` of the remaining units from the
+    finished rows, scaled by those rows' wall time ÷ their own estimate, ÷ ``workers`` (a
+    grid that starts with near spawns does not promise the far ones at the near ones' cost)."""
 
     def __init__(self, rows, workers: int):
-        self.cost = collections.defaultdict(list)
-        for r in rows:
-            w = (r.get("timing") or {}).get("wall_s")
-            if w is not None:
-                self.cost[r["spec"]["method"]].append(w)
+        self.rows = [r for r in rows if (r.get("timing") or {}).get("wall_s") is not None]
         self.workers = max(1, workers)
 
     def add(self, row):
-        w = (row.get("timing") or {}).get("wall_s")
-        if w is not None:
-            self.cost[row["spec"]["method"]].append(w)
+        if (row.get("timing") or {}).get("wall_s") is not None:
+            self.rows.append(row)
 
     def seconds(self, remaining) -> float | None:
-        every = [w for v in self.cost.values() for w in v]
-        if not every:
+        from .estimate import estimate
+        remaining = list(remaining)
+        if not self.rows or not remaining:
+            return None if not self.rows else 0.0
+        try:
+            done = [UnitSpec.from_json(r["spec"]) for r in self.rows]
+            modelled = estimate(done, self.rows)["cpu_s"]
+            ahead = estimate(remaining, self.rows)["cpu_s"]
+        except (ValueError, KeyError):   # rows without stage timings: no model to scale
             return None
-        default = sum(every) / len(every)
-        total = sum((sum(self.cost[u.method]) / len(self.cost[u.method])) if self.cost[u.method]
-                    else default for u in remaining)
-        return total / self.workers
+        wall = sum(r["timing"]["wall_s"] for r in self.rows)
+        return ahead * (wall / modelled if modelled > 0 else 1.0) / self.workers
 
 
 def _fmt(seconds) -> str:

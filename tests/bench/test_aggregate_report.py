@@ -181,3 +181,23 @@ def test_estimate_scales_measured_costs():
     expect = 60 * 0.1 + 5 * (10 / 7 * 14 + 1) * cal["eval_cpu_s_per_run_pose"]
     assert est["cpu_s"] == pytest.approx(expect)
     assert estimate([UnitSpec.make(method="zeng", eps=32)], rows)["unmeasured"] == ["zeng"]
+
+
+def test_progress_eta_follows_the_cost_model_not_the_first_units():
+    """The bar's ETA scales each remaining unit's modelled cost (far spawns cost more) by the
+    finished rows' wall ÷ modelled CPU (about 2 here: every row ran at half a core; the model
+    averages the rows' evaluation cost, so not exactly)."""
+    from mjembodied.bench import estimate
+    from mjembodied.bench.runner import _Eta
+    rows = [r for r in _rows() if r["status"] == "ok"]
+    near, far = (UnitSpec.make(method="spatiotemporal", eps=32, spawn=s, cross=("nav-gru",))
+                 for s in (7, 50))
+    eta = _Eta(rows[:1], workers=2)
+    for r in rows[1:]:
+        eta.add(r)
+    done = estimate([UnitSpec.from_json(r["spec"]) for r in rows], rows)["cpu_s"]
+    wall = sum(r["timing"]["wall_s"] for r in rows)
+    assert wall / done == pytest.approx(2.0, rel=0.1)
+    assert eta.seconds([far]) == pytest.approx(estimate([far], rows)["cpu_s"] * (wall / done) / 2)
+    assert eta.seconds([far]) > 3 * eta.seconds([near])
+    assert eta.seconds([]) == 0.0 and _Eta([], workers=1).seconds([near]) is None
