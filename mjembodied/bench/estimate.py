@@ -63,24 +63,29 @@ def calibrate(rows) -> dict:
             "poses_per_spawn": mean(pose_ratio) if pose_ratio else 1.0}
 
 
+def unit_cpu_s(u, cal: dict) -> float:
+    """Modelled CPU seconds of one unit (a UnitSpec) under the calibration ``cal``
+    (:func:`calibrate`); a method never measured takes the mean per-iteration attack cost."""
+    measured = cal["attack_iter_cpu_s"]
+    spec = u.to_json()
+    cost = _runs(spec) * (cal["poses_per_spawn"] * u.spawn + 1) * cal["eval_cpu_s_per_run_pose"]
+    if u.method != CLEAN:
+        steps = spec["params"].get("steps", cal["default_iterations"].get(u.method, DEFAULT_STEPS))
+        fallback = sum(measured.values()) / len(measured) if measured else 0.0
+        cost += steps * measured.get(u.method, fallback)
+    return cost
+
+
 def estimate(units, rows, workers: int = 1) -> dict:
     """{"units", "cpu_s", "wall_s" (at ``workers`` processes), "per_method", "calibration",
     "unmeasured"} for ``units`` (UnitSpecs) from measured ``rows``."""
     cal = calibrate(rows)
-    measured = cal["attack_iter_cpu_s"]
-    fallback = sum(measured.values()) / len(measured) if measured else 0.0
     per = collections.defaultdict(lambda: {"units": 0, "cpu_s": 0.0})
-    unmeasured = set()
+    unmeasured = {u.method for u in units
+                  if u.method != CLEAN and u.method not in cal["attack_iter_cpu_s"]}
     total = 0.0
     for u in units:
-        spec = u.to_json()
-        cost = _runs(spec) * (cal["poses_per_spawn"] * u.spawn + 1) * cal["eval_cpu_s_per_run_pose"]
-        if u.method != CLEAN:
-            steps = spec["params"].get("steps",
-                                       cal["default_iterations"].get(u.method, DEFAULT_STEPS))
-            if u.method not in measured:
-                unmeasured.add(u.method)
-            cost += steps * measured.get(u.method, fallback)
+        cost = unit_cpu_s(u, cal)
         d = per[u.method]
         d["units"] += 1
         d["cpu_s"] += cost

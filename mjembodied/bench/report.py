@@ -32,7 +32,6 @@ BOX_TITLES = {
     "open_mujoco": "open loop, MuJoCo — the victim on MuJoCo re-renders of the recorded views",
 }
 BOX_ORDER = ("white", "own", "shadows_msaa", "hard")
-
 ABLATION_FIGURES = {"k": "k", "m": "m", "eps": "eps"}
 ABLATION_TITLES = {  # the paper's order; other groups follow under their own names
     "k": "K — views attacked (spatiotemporal k)",

@@ -45,30 +45,33 @@ def read_plan(out) -> tuple[list[UnitSpec] | None, dict]:
 
 
 class _Eta:
-    """Remaining wall time: :func:`~.estimate.estimate` of the remaining units from the
-    finished rows, scaled by those rows' wall time ÷ their own estimate, ÷ ``workers`` (a
-    grid that starts with near spawns does not promise the far ones at the near ones' cost)."""
+    """Remaining wall time: the modelled CPU cost of the remaining units
+    (:func:`~.estimate.unit_cpu_s`, calibrated on the finished rows), scaled by those rows'
+    wall time ÷ their own modelled cost, ÷ ``workers`` (a grid that starts with near spawns
+    does not promise the far ones at the near ones' cost)."""
 
     def __init__(self, rows, workers: int):
-        self.rows = [r for r in rows if (r.get("timing") or {}).get("wall_s") is not None]
+        self.rows, self.done = [], []
         self.workers = max(1, workers)
+        for r in rows:
+            self.add(r)
 
     def add(self, row):
         if (row.get("timing") or {}).get("wall_s") is not None:
             self.rows.append(row)
+            self.done.append(UnitSpec.from_json(row["spec"]))
 
     def seconds(self, remaining) -> float | None:
-        from .estimate import estimate
-        remaining = list(remaining)
-        if not self.rows or not remaining:
-            return None if not self.rows else 0.0
-        try:
-            done = [UnitSpec.from_json(r["spec"]) for r in self.rows]
-            modelled = estimate(done, self.rows)["cpu_s"]
-            ahead = estimate(remaining, self.rows)["cpu_s"]
-        except (ValueError, KeyError):   # rows without stage timings: no model to scale
+        from .estimate import calibrate, unit_cpu_s
+        if not self.rows:
             return None
+        try:
+            cal = calibrate(self.rows)
+        except ValueError:   # rows without stage timings: no model to scale
+            return None
+        modelled = sum(unit_cpu_s(u, cal) for u in self.done)
         wall = sum(r["timing"]["wall_s"] for r in self.rows)
+        ahead = sum(unit_cpu_s(u, cal) for u in remaining)
         return ahead * (wall / modelled if modelled > 0 else 1.0) / self.workers
 
 
