@@ -6,7 +6,9 @@ samples per iteration, 60 iterations, 224² frames). Prints wall time per stage,
 optimisation's split into proxy (shade forward, backward) and victim (encoder + head
 forward, backward), then the same optimisation with every view shaded and encoded one by
 one (``batch_views=False``, same seed, same result) measured in the same run: the ratio is
-what batching buys. Timings on a shared machine are only trustworthy as ratios within one
+what batching buys; and the batched optimisation once more with every stacked G-buffer's
+texel backward re-sorted from scratch (what it did before stacked sampling plans reused their
+views' cached transposes): the ratio is what that cache buys. Timings on a shared machine are only trustworthy as ratios within one
 run.
 
     python -m benchmarks.attack_speed --threads 2 --out /tmp/attack_speed
@@ -15,6 +17,7 @@ run.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import time
 
@@ -51,11 +54,34 @@ def run(args) -> dict:
                                                      batch_views=batched))(scene, evaluate=False)
             cmp["batched" if batched else "per_view"] = {
                 "optimise_s": r.timings["optimise"], "profile": r.extra["profile"]}
+        with _resorting_stacks():
+            r = attacks.get("spatiotemporal", **dict(params, steps=args.compare_steps))(
+                scene, evaluate=False)
+        cmp["resorted"] = {"optimise_s": r.timings["optimise"], "profile": r.extra["profile"]}
         cmp["speedup"] = cmp["per_view"]["optimise_s"] / cmp["batched"]["optimise_s"]
+        cmp["cache_speedup"] = cmp["resorted"]["optimise_s"] / cmp["batched"]["optimise_s"]
         cmp["steps"] = args.compare_steps
         out["batching"] = cmp
     env.close()
     return out
+
+
+@contextlib.contextmanager
+def _resorting_stacks():
+    """Stacked sampling plans forget their parts: the backward builds (argsorts) the whole
+    stack's transpose every iteration, as before the parts' transposes were reused."""
+    from mjembodied.render.proxy.texture import SamplingPlan
+    concat = SamplingPlan.concat
+
+    def without_parts(plans, offsets):
+        plan = concat(plans, offsets)
+        plan._parts = None
+        return plan
+    SamplingPlan.concat = staticmethod(without_parts)
+    try:
+        yield
+    finally:
+        SamplingPlan.concat = staticmethod(concat)
 
 
 def report(out: dict) -> str:
@@ -85,7 +111,12 @@ def report(out: dict) -> str:
         b = out["batching"]
         lines += ["", f"batching ({b['steps']} iterations, same seed, same run):",
                   f"  batched {b['batched']['optimise_s']:.2f} s, view by view "
-                  f"{b['per_view']['optimise_s']:.2f} s: batching is {b['speedup']:.2f}x faster"]
+                  f"{b['per_view']['optimise_s']:.2f} s: batching is {b['speedup']:.2f}x faster",
+                  f"  stacks re-sorting their texel backward every iteration "
+                  f"{b['resorted']['optimise_s']:.2f} s (proxy backward "
+                  f"{b['resorted']['profile']['backward_proxy']:.2f} s against "
+                  f"{b['batched']['profile']['backward_proxy']:.2f} s): the cached transposes "
+                  f"are {b['cache_speedup']:.2f}x faster"]
     ev = out["evaluation"]
     lines += ["", "clean → attacked answer: proxy "
               f"{ev['clean']['proxy']['prediction']} → {ev['attacked']['proxy']['prediction']}, "

@@ -40,6 +40,10 @@ class HouseEnvironment(composer.Environment):
         except BaseException:
             self._free_partial(task)
             raise
+        # composer compiles once here and again at the first reset, for the MJCF edits of
+        # ``initialize_episode_mjcf`` hooks; no task or entity here has one, so the second
+        # compile (and the renderer it opens) would only repeat the first: ~0.4 s a load
+        self._mjcf_never_compiled = False
 
     def _free_partial(self, task) -> None:
         task.close()  # the renderer after_compile opened

@@ -125,6 +125,29 @@ def test_cached_gbuffer_and_batches_agree_with_render(small):
     assert float(direct.min()) >= 0.0 and float(direct.max()) <= 1.0
 
 
+def test_a_stacked_gbuffer_backpropagates_like_its_views(small):
+    """The stacked G-buffer's texel gradient (first its parts' cached transposes, summed;
+    used again, its own transpose) equals the sum of the single views' gradients, and again
+    when the stack is stacked."""
+    model, data, proxy = small
+    gbs = [proxy.gbuffer(data, c) for c in ("a", "b")]
+    base = torch.tensor(get_texture(model, "wood"), dtype=torch.float32)
+    weights = torch.rand((2, 40, 48, 3), generator=torch.Generator().manual_seed(0))
+
+    def grad(gb, w):
+        tex = (base * 0.7).requires_grad_(True)
+        (proxy.shade(gb, {"wood": tex}) * w).sum().backward()
+        return tex.grad
+
+    apart = grad(gbs[0], weights[:1]) + grad(gbs[1], weights[1:])
+    assert float(apart.abs().max()) > 0
+    stacked = GBuffer.stack(gbs)
+    for _ in range(2):
+        assert torch.allclose(grad(stacked, weights), apart, atol=1e-5)
+    nested = GBuffer.stack([GBuffer.stack(gbs[:1]), GBuffer.stack(gbs[1:])])
+    assert torch.allclose(grad(nested, weights), apart, atol=1e-5)
+
+
 def test_bad_texture_inputs_raise_helpful_errors(small):
     model, data, proxy = small
     with pytest.raises(ValueError, match="did you mean 'wood'"):

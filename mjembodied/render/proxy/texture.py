@@ -144,6 +144,7 @@ class SamplingPlan:
             self.matrix = torch.sparse_csr_tensor(crow, self._cols, self._vals,
                                                   (len(rows), ntexels), check_invariants=False)
         self._matrix_t = None
+        self._parts, self._backwards = None, 0
 
     @property
     def matrix_t(self) -> torch.Tensor:
@@ -169,7 +170,27 @@ class SamplingPlan:
         plan._build(torch.cat([p.rows + o for p, o in zip(plans, row_offsets)]),
                     torch.cat([p._count for p in plans]), torch.cat([p._cols for p in plans]),
                     torch.cat([p._vals for p in plans]), plans[0].ntexels)
+        ends = torch.cumsum(torch.tensor([len(p.rows) for p in plans]), 0).tolist()
+        plan._parts = [(p, e - len(p.rows), e) for p, e in zip(plans, ends)]
         return plan
+
+    def transpose_apply(self, grad: torch.Tensor, dtype: torch.dtype) -> torch.Tensor:
+        """``matrix_t @ grad`` (N, C): the backward pass. A concatenated plan's first
+        backward sums its parts' own (cached) transposes over their rows, so re-stacking the
+        same views every iteration (an attack's EOT draw) never re-sorts them; a stack of
+        several parts used again builds and keeps its own transpose (one product instead of
+        one per part)."""
+        grad = grad.to(dtype).contiguous()
+        parts = self._parts or ()
+        if len(parts) > 1 and self._matrix_t is None and not self._backwards:
+            self._backwards = 1
+        elif len(parts) != 1:
+            return self.matrix_as(dtype, True) @ grad
+        out = None
+        for p, a, b in self._parts:
+            g = p.transpose_apply(grad[a:b], dtype)
+            out = g if out is None else out + g
+        return out
 
     def apply(self, texels: torch.Tensor) -> torch.Tensor:
         """(P, C) colours of the ``rows`` pixels from pyramid texels (N, C);
@@ -195,7 +216,7 @@ class _PlanSample(torch.autograd.Function):
 
     @staticmethod
     def backward(ctx, grad):
-        return ctx.plan.matrix_as(ctx.dtype, True) @ grad.to(ctx.dtype).contiguous(), None
+        return ctx.plan.transpose_apply(grad, ctx.dtype), None
 
 
 def sample(pyr: MipPyramid, uv: torch.Tensor, lam: torch.Tensor) -> torch.Tensor:
