@@ -85,12 +85,14 @@ def _fmt(seconds) -> str:
 
 def run_benchmark(units, out, executor=None, progress: bool = True, on_row=None,
                   meta: dict | None = None, report: bool = True, limit: int | None = None,
-                  videos: int = DEFAULT_VIDEOS) -> dict:
+                  videos: int = DEFAULT_VIDEOS, sample: tuple[int, int] | None = None) -> dict:
     """Run ``units`` (UnitSpecs) into ``out``; returns {"ran", "already_done", "wall_s",
     "results"} (``results``: the aggregate). ``on_row(row)`` is called after each row is
     stored (a KeyboardInterrupt raised there, or anywhere, stops the run: stored rows stay,
     the rest runs on resume). ``executor``: :mod:`.executor` (default sequential);
     ``limit``: run at most this many of the units not done yet (the plan keeps them all);
+    ``sample``: (n, seed): run only the units of :func:`.sample.sample` (n of all the units,
+    uniformly at random) not done yet, before ``limit``;
     ``videos``: episode videos of this many spatiotemporal units (:mod:`.videos`; 0: none),
     written with the report."""
     from .executor import LocalExecutor
@@ -104,6 +106,10 @@ def run_benchmark(units, out, executor=None, progress: bool = True, on_row=None,
     write_plan(out, units, meta)
     todo = [u for u in units if u.key not in store.done]
     done_before = len(units) - len(todo)
+    if sample is not None:
+        from .sample import sample as draw
+        picked = {u.key for u in draw(units, *sample)}
+        todo = [u for u in todo if u.key in picked]
     if limit is not None:
         todo = todo[: int(limit)]
     executor = executor or LocalExecutor()

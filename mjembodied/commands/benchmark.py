@@ -12,7 +12,8 @@ summarise: the Table-1 analog (d_T, d_delta, d_min, accuracy with 95 % intervals
 counts), transfer (ratio, figure), the cross-model matrix, generalisation and ablations.
 
 Presets: --preset quick (about 10 minutes on 2 cores), ci (a smaller slice), paper (the full
-grid; see its run time with --estimate --costs DIR_OF_A_FINISHED_RUN). Grid options given
+grid; see its run time with --estimate --costs DIR_OF_A_FINISHED_RUN, or measure it: run
+--sample N, a uniform random N of its units, then --estimate --sample N). Grid options given
 with a preset replace the preset's values in its main grid.
 
 Examples:
@@ -20,6 +21,7 @@ Examples:
   mjembodied benchmark --task eqa --houses eval --spawns 7,15,29 --models pacman,nav-gru --methods clean,gaussian,meshadv,zeng,spatiotemporal --out out/bench
   mjembodied benchmark --models oracle --answerers qa --methods spatiotemporal --eps 8 --sweep spatiotemporal.k=1,2,3,4,5 --out out/k
   mjembodied benchmark --preset paper --estimate --costs out/bench --out out/paper
+  mjembodied benchmark --preset paper --sample 96 --out out/paper   (then: --estimate --sample 96)
   mjembodied benchmark --preset paper --executor ray --ray-address HEAD:6379 --out out/paper
 """
 
@@ -143,6 +145,13 @@ def add_arguments(parser) -> None:
                    help="re-aggregate DIR/results.jsonl into results.json and report.md")
     r.add_argument("--limit", type=positive_int, default=None,
                    help="run at most this many of the remaining units (then report)")
+    r.add_argument("--sample", type=positive_int, default=None, metavar="N",
+                   help="run only N units drawn uniformly at random from the whole grid "
+                        "(seeded: the same command draws the same N and resumes them); with "
+                        "--estimate: the grid's run time from those N units' measured cost, "
+                        "with a 95%% interval")
+    r.add_argument("--sample-seed", type=nonnegative_int, default=0, metavar="S",
+                   help="seed of --sample's draw (default 0)")
     r.add_argument("--videos", type=nonnegative_int, default=2, metavar="N",
                    help="clean vs attacked episode videos (DIR/videos/) of the first N "
                         "spatiotemporal units of the main grid (default 2; 0: none)")
@@ -267,7 +276,8 @@ def run(args) -> int:
     executor = make_executor(args.executor, args.workers, args.threads, address=args.ray_address,
                              isolate=True)  # a native crash of a unit is retried, not fatal
     summary = run_benchmark(units, out, executor=executor, meta=meta, limit=args.limit,
-                            videos=args.videos)
+                            videos=args.videos,
+                            sample=None if args.sample is None else (args.sample, args.sample_seed))
     print(f"ran {summary['ran']} units in {summary['wall_s']:.0f} s "
           f"({summary['already_done']} were done before)", file=sys.stderr)
     _print_summary(summary["results"], out)
@@ -293,6 +303,16 @@ def _estimate(units, args) -> int:
     if est["unmeasured"]:
         print(f"  not measured in {src} (mean attack cost per iteration assumed): "
               f"{', '.join(est['unmeasured'])}")
+    if args.sample is not None:
+        from ..bench.sample import sampled_estimate
+        s = sampled_estimate(units, args.sample, args.sample_seed, read_rows(src), args.workers)
+        lo, hi = s["cpu_ci"]
+        part = "" if s["measured"] == s["sampled"] else \
+            f" (only {s['measured']} of {s['sampled']} run: the first in plan order, not uniform)"
+        print(f"from the --sample of {s['sampled']} (seed {args.sample_seed}), measured "
+              f"{s['measured']}{part}: {s['mean_cpu_s']:.1f} CPU s a unit -> {_fmt(s['cpu_s'])} "
+              f"CPU [95 % {_fmt(lo)}, {_fmt(hi)}] = {_fmt(s['wall_s'])} wall with "
+              f"{s['workers']} worker(s)")
     return 0
 
 

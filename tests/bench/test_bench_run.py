@@ -112,6 +112,31 @@ def test_resume_after_a_kill_gives_the_same_results(reference, tmp_path):
     assert again["ran"] == 0 and (out / "results.jsonl").read_text() == text
 
 
+def test_a_sample_runs_its_units_only_and_measures_the_grid(reference, tmp_path, capsys):
+    """--sample 2: two of the three units (the plan keeps all three), rows equal to the
+    reference run's; the same command again runs nothing; --estimate --sample 2 scales
+    their mean CPU seconds to the grid's three units."""
+    from mjembodied.bench import read_rows
+    from mjembodied.bench.sample import sample
+    from mjembodied.cli import main
+    out = tmp_path / "sampled"
+    argv = ARGS + ["--sample", "2", "--videos", "0", "--out", str(out)]
+    assert main(argv) == 0
+    rows = _rows(out)
+    plan = json.loads((out / "plan.json").read_text())["units"]
+    from mjembodied.bench import UnitSpec
+    units = [UnitSpec.from_json(u) for u in plan]
+    assert len(units) == 3 and set(rows) == {u.key for u in sample(units, 2, 0)}
+    assert all(rows[k] == _rows(reference)[k] for k in rows)
+    capsys.readouterr()
+    assert main(argv) == 0 and "ran 0 units" in capsys.readouterr().err
+    assert main(argv + ["--estimate"]) == 0
+    line = capsys.readouterr().out.splitlines()[-1]
+    cpu = [r["timing"]["cpu_s"] for r in read_rows(out / "results.jsonl")]
+    assert line.startswith("from the --sample of 2 (seed 0), measured 2: ")
+    assert f"{sum(cpu) / 2:.1f} CPU s a unit" in line
+
+
 @pytest.mark.slow
 def test_sigkill_of_a_process_pool_run_then_resume(reference, tmp_path):
     """The real thing: SIGKILL the CLI (2 workers) once a row is stored, then resume."""

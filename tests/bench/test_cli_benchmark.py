@@ -77,3 +77,25 @@ def test_estimate_from_measured_rows(tmp_path, capsys):
     assert "not measured" in out and "gaussian" in out.split("not measured")[1]
     assert not (tmp_path / "o").exists()                        # nothing run, nothing written
     assert json.loads((tmp_path / "costs" / "results.jsonl").read_text().splitlines()[0])["key"]
+
+
+def test_a_sample_is_uniform_seeded_and_scales_to_the_grid():
+    from mjembodied.bench import UnitSpec
+    from mjembodied.bench.sample import sample, sampled_estimate
+    units = [UnitSpec.make(method="clean", spawn=s, seed=e) for s in range(1, 11) for e in range(10)]
+    a = sample(units, 20, seed=3)
+    assert a == sample(units, 20, seed=3) and a != sample(units, 20, seed=4)
+    assert len({u.key for u in a}) == 20 and a == [u for u in units if u in a]  # plan order
+    assert sample(units, 500) == units
+    # every unit costs its spawn: the sample's mean x 100, the interval around it
+    rows = [{"key": u.key, "timing": {"cpu_s": float(u.spawn)}} for u in a]
+    est = sampled_estimate(units, 20, 3, rows + [{"key": "other", "timing": {"cpu_s": 1e6}}],
+                           workers=2)
+    mean = sum(u.spawn for u in a) / 20
+    assert est["measured"] == 20 and est["cpu_s"] == pytest.approx(100 * mean)
+    lo, hi = est["cpu_ci"]
+    assert lo < 550 < hi and hi - lo < 400 and est["wall_s"] == pytest.approx(50 * mean)
+    with pytest.raises(ValueError, match="only 1 of the 20 sampled units are measured"):
+        sampled_estimate(units, 20, 3, rows[:1])
+    with pytest.raises(ValueError, match="--sample must be >= 1"):
+        sample(units, 0)
