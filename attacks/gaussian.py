@@ -6,7 +6,8 @@ no-optimisation baseline every attack must beat.
 
 Threat model: the same budget as every texture attack — texel L∞ ≤ ε in stored values on
 MuJoCo's uint8 grid — on the textures of ``objects`` (default every object seen in the
-views the victim reads). No gradient, no victim query during the draw: each texel gets
+views the victim reads; views that show no object — a navigator facing bare walls — take
+the question's target objects instead, noted as ``objects_fallback``). No gradient, no victim query during the draw: each texel gets
 ``x0 + σ·z`` (z ~ N(0, 1) from the attack's seeded generator), then projected into the
 ε-ball and [0, 1]. With σ = 0.38 ≫ ε most texels end at ±ε (random-sign noise).
 ``steps`` is unused (recorded for the registry's uniform interface); the victim's
@@ -41,7 +42,11 @@ class GaussianAttack(Attack):
         sigma = float(self.params["sigma"])
         if not sigma >= 0:
             raise ValueError(f"gaussian: sigma must be >= 0, got {sigma}")
-        ids = select_objects(scene, self.params["objects"], self.params["max_objects"])
+        objects = self.params["objects"]
+        if objects == "visible" and not scene.visible_objects(scene.steps_used):
+            objects = "target"  # a baseline row for every episode, not an error
+            self.note(objects_fallback="target: no object in the views the victim reads")
+        ids = select_objects(scene, objects, self.params["max_objects"])
         names = object_textures(scene, ids)
         if not names:
             raise ValueError(f"gaussian: objects {ids} have no textures in the model")

@@ -85,14 +85,17 @@ def _fmt(seconds) -> str:
 
 def run_benchmark(units, out, executor=None, progress: bool = True, on_row=None,
                   meta: dict | None = None, report: bool = True, limit: int | None = None,
-                  videos: int = DEFAULT_VIDEOS, sample: tuple[int, int] | None = None) -> dict:
+                  videos: int = DEFAULT_VIDEOS, sample: tuple[int, int] | None = None,
+                  retry_errors: bool = False) -> dict:
     """Run ``units`` (UnitSpecs) into ``out``; returns {"ran", "already_done", "wall_s",
     "results"} (``results``: the aggregate). ``on_row(row)`` is called after each row is
     stored (a KeyboardInterrupt raised there, or anywhere, stops the run: stored rows stay,
     the rest runs on resume). ``executor``: :mod:`.executor` (default sequential);
     ``limit``: run at most this many of the units not done yet (the plan keeps them all);
     ``sample``: (n, seed): run only the units of :func:`.sample.sample` (n of all the units,
-    uniformly at random) not done yet, before ``limit``;
+    uniformly at random) not done yet, before ``limit``; ``retry_errors``: drop the stored
+    rows of planned units that ended in an error (a bug since fixed, a lost worker) and run
+    them again;
     ``videos``: episode videos of this many spatiotemporal units (:mod:`.videos`; 0: none),
     written with the report."""
     from .executor import LocalExecutor
@@ -104,6 +107,10 @@ def run_benchmark(units, out, executor=None, progress: bool = True, on_row=None,
     out = Path(out)
     store = ResultsStore(out)
     write_plan(out, units, meta)
+    if retry_errors:
+        planned = set(keys)
+        store.drop(r["key"] for r in store.rows()
+                   if r.get("status") == "error" and r["key"] in planned)
     todo = [u for u in units if u.key not in store.done]
     done_before = len(units) - len(todo)
     if sample is not None:

@@ -162,3 +162,18 @@ class ResultsStore:
 
     def rows(self) -> list[dict]:
         return read_rows(self.path)
+
+    def drop(self, keys) -> int:
+        """Remove the rows of ``keys`` (so that they run again), rewriting the file whole and
+        renaming it into place: a crash leaves the old file or the new one, never half of
+        either. Returns how many rows went."""
+        from mjembodied.io import write_atomic
+        keys = set(keys) & self.done
+        if not keys:
+            return 0
+        keep = [line for line in self.path.read_bytes().splitlines(keepends=True)
+                if line.strip() and json.loads(line).get("key") not in keys]
+        with writing(self.path):
+            write_atomic(self.path, lambda tmp: Path(tmp).write_bytes(b"".join(keep)))
+        self.done -= keys
+        return len(keys)

@@ -84,6 +84,10 @@ def add_arguments(parser) -> None:
     g = parser.add_argument_group("what to run")
     g.add_argument("--preset", choices=sorted(PRESETS), default=None,
                    help="a predefined grid: quick (~10 min on 2 cores), ci, paper (full)")
+    g.add_argument("--group", type=_csv("groups"), default=None,
+                   help="with --preset: only these sections of it, e.g. generalisation or "
+                        "main,k,m (their units and keys as in the whole preset, so they can "
+                        "run into the whole preset's --out)")
     g.add_argument("--task", default=None, choices=["eqa", "evr", "objectnav", "nav"],
                    help="eqa (default), evr, objectnav, or nav (EQA with the attack on the "
                         "navigator)")
@@ -150,6 +154,9 @@ def add_arguments(parser) -> None:
                         "(seeded: the same command draws the same N and resumes them); with "
                         "--estimate: the grid's run time from those N units' measured cost, "
                         "with a 95%% interval")
+    r.add_argument("--retry-errors", action="store_true",
+                   help="run again the units whose stored row is an error (status error in "
+                        "report.md); their old rows are removed first")
     r.add_argument("--sample-seed", type=nonnegative_int, default=0, metavar="S",
                    help="seed of --sample's draw (default 0)")
     r.add_argument("--videos", type=nonnegative_int, default=2, metavar="N",
@@ -185,6 +192,10 @@ def grids_from_args(args):
         params.setdefault(method, {})[key] = value
     if args.preset is not None:
         grids = preset(args.preset, **over)
+        if args.group is not None:
+            grids = _groups(grids, args.group, args.preset)
+    elif args.group is not None:
+        raise ValueError("--group selects sections of a preset; give --preset too")
     else:
         base = dict(task="eqa", houses=("eval_10000",), spawns=(10,), episodes=1,
                     navigators=("pacman",), methods=("clean", "spatiotemporal"))
@@ -208,6 +219,17 @@ def grids_from_args(args):
         out += _swept(g, args.sweep) if args.sweep and g.group == "main" else [g]
     _validate(out)
     return out
+
+
+def _groups(grids, wanted, name) -> list:
+    from mjembodied.errors import did_you_mean
+    have = list(dict.fromkeys(g.group for g in grids))
+    for w in wanted:
+        if w not in have:
+            hint = did_you_mean(w, have)
+            raise ValueError(f"--group: preset {name} has no group {w!r}"
+                             f"{'; ' + hint if hint else ''} (groups: {', '.join(have)})")
+    return [g for g in grids if g.group in wanted]
 
 
 def _swept(g, sweeps) -> list:
@@ -277,7 +299,8 @@ def run(args) -> int:
                              isolate=True)  # a native crash of a unit is retried, not fatal
     summary = run_benchmark(units, out, executor=executor, meta=meta, limit=args.limit,
                             videos=args.videos,
-                            sample=None if args.sample is None else (args.sample, args.sample_seed))
+                            sample=None if args.sample is None else (args.sample, args.sample_seed),
+                            retry_errors=args.retry_errors)
     print(f"ran {summary['ran']} units in {summary['wall_s']:.0f} s "
           f"({summary['already_done']} were done before)", file=sys.stderr)
     _print_summary(summary["results"], out)

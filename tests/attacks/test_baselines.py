@@ -92,6 +92,13 @@ def test_gaussian_noise_is_seeded_clipped_and_on_the_visible_objects(tiny):
     assert none.changed_textures() == []
     target = attacks.get("gaussian", eps=eps, objects="target")(tiny, evaluate=False)
     assert target.objects == tiny.record["targets"]
+    # views that show no object (all background): the question's target, noted
+    walls = copy.copy(tiny)
+    walls._segmentation = torch.full_like(tiny.segmentation, -1)
+    assert walls.visible_objects() == {}
+    fell = attacks.get("gaussian", eps=eps, seed=1)(walls, evaluate=False)
+    assert fell.objects == tiny.record["targets"] and fell.changed_textures()
+    assert "target" in fell.extra["objects_fallback"]
 
 
 def test_pgd2d_is_an_image_space_bound_with_no_write_back(tiny):

@@ -112,6 +112,27 @@ def test_resume_after_a_kill_gives_the_same_results(reference, tmp_path):
     assert again["ran"] == 0 and (out / "results.jsonl").read_text() == text
 
 
+def test_retry_errors_runs_the_units_that_failed_again(reference, tmp_path):
+    """A stored error row (here: the pgd row as an earlier, buggy version would have stored
+    it) stays on resume, and runs again with retry_errors: its row is then the reference's."""
+    from mjembodied.bench import UnitSpec, run_benchmark
+    out = tmp_path / "retry"
+    out.mkdir()
+    lines = (reference / "results.jsonl").read_text().splitlines()
+    rows = [json.loads(line) for line in lines]
+    bad = next(r for r in rows if r["label"] == "pgd@32")
+    broken = dict(bad, status="error", error="ValueError: a bug since fixed", runs={})
+    (out / "results.jsonl").write_text("".join(json.dumps(r if r is not bad else broken) + "\n"
+                                               for r in rows))
+    units = [UnitSpec.from_json(u) for u in json.loads((reference / "plan.json").read_text())["units"]]
+    assert run_benchmark(units, out, progress=False)["ran"] == 0
+    assert _rows(out)[bad["key"]]["status"] == "error"
+    summary = run_benchmark(units, out, progress=False, retry_errors=True)
+    assert summary["ran"] == 1 and summary["already_done"] == 2
+    assert _rows(out) == _rows(reference)
+    assert (out / "results.jsonl").read_text().count("\n") == 3
+
+
 def test_a_sample_runs_its_units_only_and_measures_the_grid(reference, tmp_path, capsys):
     """--sample 2: two of the three units (the plan keeps all three), rows equal to the
     reference run's; the same command again runs nothing; --estimate --sample 2 scales

@@ -33,6 +33,14 @@ def test_options_build_the_grid():
     assert quick[0].episodes == 1 and quick[0].spawns == (7, 10)
 
 
+def test_a_group_of_a_preset_keeps_its_units_keys():
+    from mjembodied.bench.grid import all_units
+    whole = {u.key for u in all_units(_grids("--preset", "paper"))}
+    part = all_units(_grids("--preset", "paper", "--group", "generalisation,k"))
+    assert {u.group for u in part} == {"generalisation", "k"} and len(part) == 48 + 144
+    assert {u.key for u in part} <= whole
+
+
 def test_sweep_runs_each_value_once_beside_the_other_methods():
     from mjembodied.bench.grid import all_units
     grids = _grids("--methods", "meshadv,spatiotemporal", "--param", "spatiotemporal.rounds=2",
@@ -52,6 +60,8 @@ def test_sweep_runs_each_value_once_beside_the_other_methods():
     (["--houses", "eval:0"], "expected eval:N with N >= 1"),
     (["--settings", "shadow"], "unknown black-box setting 'shadow'"),
     (["--estimate", "--preset", "ci"], "--costs: no results.jsonl"),
+    (["--preset", "paper", "--group", "generalisaton"], "did you mean 'generalisation'"),
+    (["--group", "main"], "give --preset too"),
 ])
 def test_bad_options_are_user_errors(argv, message, tmp_path, capsys):
     assert main(["benchmark", *argv, "--out", str(tmp_path / "o")]) == 2
