@@ -5,7 +5,8 @@ The model, per unit: ``attack`` CPU seconds per optimisation iteration of its me
 iterations measured for the method without a ``steps`` param — gaussian draws once — else 60),
 plus ``evaluation`` CPU seconds per episode step per closed-loop run (measured: everything
 but the attack ÷ (runs × episode poses), runs = the clean episode + each black-box setting
-+ white box + cross-model navigators) × the unit's runs × its expected episode poses
++ white box + cross-model navigators + two per generalisation question and start point + one
+per extra episode of a generalising attack) × the unit's runs × its expected episode poses
 (measured steps / spawn ratio × spawn + 1). Stage times are wall clock; each row's CPU / wall
 ratio turns them into CPU seconds, so the estimate does not depend on how loaded the
 machine that measured them was (one unit = one thread). Methods never measured take the
@@ -26,6 +27,11 @@ def _runs(spec: dict) -> int:
         len(spec.get("cross") or [])
     if spec["method"] == CLEAN:  # the own setting of a clean unit is the recorded episode
         n -= sum(1 for s in spec.get("settings") or [] if s in ("own", "png"))
+    else:  # generalisation: each other question / start clean and attacked; a generalising
+        # attack's extra episodes (also_questions / also_starts), one each
+        params = spec.get("params") or {}
+        n += 2 * (int(spec.get("gen_questions") or 0) + int(spec.get("gen_starts") or 0)) + \
+            int(params.get("also_questions", 0)) + int(params.get("also_starts", 0))
     return max(1, n)
 
 

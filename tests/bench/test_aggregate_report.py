@@ -181,6 +181,12 @@ def test_estimate_scales_measured_costs():
     expect = 60 * 0.1 + 5 * (10 / 7 * 14 + 1) * cal["eval_cpu_s_per_run_pose"]
     assert est["cpu_s"] == pytest.approx(expect)
     assert estimate([UnitSpec.make(method="zeng", eps=32)], rows)["unmeasured"] == ["zeng"]
+    # generalisation: each other question and start point runs clean and attacked
+    gen = estimate([UnitSpec.make(method="spatiotemporal", eps=32, params={"steps": 60},
+                                  spawn=14, cross=("nav-gru",), gen_questions=3,
+                                  gen_starts=2)], rows)
+    assert gen["cpu_s"] == pytest.approx(60 * 0.1 + (5 + 10) * (10 / 7 * 14 + 1)
+                                         * cal["eval_cpu_s_per_run_pose"])
 
 
 def test_progress_eta_follows_the_cost_model_not_the_first_units():
