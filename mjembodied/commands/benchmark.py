@@ -154,11 +154,11 @@ def add_arguments(parser) -> None:
                         "(seeded: the same command draws the same N and resumes them); with "
                         "--estimate: the grid's run time from those N units' measured cost, "
                         "with a 95%% interval")
+    r.add_argument("--sample-seed", type=nonnegative_int, default=0, metavar="S",
+                   help="seed of --sample's draw (default 0)")
     r.add_argument("--retry-errors", action="store_true",
                    help="run again the units whose stored row is an error (status error in "
                         "report.md); their old rows are removed first")
-    r.add_argument("--sample-seed", type=nonnegative_int, default=0, metavar="S",
-                   help="seed of --sample's draw (default 0)")
     r.add_argument("--videos", type=nonnegative_int, default=2, metavar="N",
                    help="clean vs attacked episode videos (DIR/videos/) of the first N "
                         "spatiotemporal units of the main grid (default 2; 0: none)")
