@@ -7,9 +7,9 @@ no-optimisation baseline every attack must beat.
 Threat model: the same budget as every texture attack — texel L∞ ≤ ε in stored values on
 MuJoCo's uint8 grid — on the textures of ``objects`` (default every object seen in the
 views the victim reads; views that show no object — a navigator facing bare walls — take
-the question's target objects instead, noted as ``objects_fallback``). No gradient, no victim query during the draw: each texel gets
-``x0 + σ·z`` (z ~ N(0, 1) from the attack's seeded generator), then projected into the
-ε-ball and [0, 1]. With σ = 0.38 ≫ ε most texels end at ±ε (random-sign noise).
+the question's target objects instead, noted as ``objects_fallback``). No gradient, no
+victim query during the draw: each texel gets ``x0 + σ·z`` (z ~ N(0, 1) from the attack's
+seeded generator), then projected into the ε-ball and [0, 1]. With σ = 0.38 ≫ ε most texels end at ±ε (random-sign noise).
 ``steps`` is unused (recorded for the registry's uniform interface); the victim's
 probability of the correct outcome on the noisy proxy views is logged once.
 

@@ -144,7 +144,7 @@ class SamplingPlan:
             self.matrix = torch.sparse_csr_tensor(crow, self._cols, self._vals,
                                                   (len(rows), ntexels), check_invariants=False)
         self._matrix_t = None
-        self._parts, self._backwards = None, 0
+        self._parts, self._reused = None, False
 
     @property
     def matrix_t(self) -> torch.Tensor:
@@ -182,15 +182,10 @@ class SamplingPlan:
         one per part)."""
         grad = grad.to(dtype).contiguous()
         parts = self._parts or ()
-        if len(parts) > 1 and self._matrix_t is None and not self._backwards:
-            self._backwards = 1
-        elif len(parts) != 1:
+        if not (len(parts) == 1 or (parts and self._matrix_t is None and not self._reused)):
             return self.matrix_as(dtype, True) @ grad
-        out = None
-        for p, a, b in self._parts:
-            g = p.transpose_apply(grad[a:b], dtype)
-            out = g if out is None else out + g
-        return out
+        self._reused = True
+        return sum(p.transpose_apply(grad[a:b], dtype) for p, a, b in parts)
 
     def apply(self, texels: torch.Tensor) -> torch.Tensor:
         """(P, C) colours of the ``rows`` pixels from pyramid texels (N, C);
