@@ -19,8 +19,8 @@ the same spawn and seed, and writes:
 
 The episode: without --house / --seed / --spawn the demo tries CANDIDATES in order and uses
 the first whose clean episode is right (PACMAN stops, the QA model answers correctly); the
-first was measured to be one (eval_10000, seed 2, T-10: "what is next to the television in
-the living room?" armchair; the attack flips it on the proxy, MuJoCo and closed loop). With
+first was measured to be one (eval_10000, seed 0, T-10: "what is next to the fridge in the
+kitchen?" sink; the attack flips it on the proxy, MuJoCo and closed loop). With
 any of them given, that one episode is used (a wrong clean answer is reported, not refused).
 The demo runs the spatiotemporal attack only: if it does not load, the demo stops and says
 why (no other method stands in). Torch runs --threads 1 by default (on the shared 2-core
@@ -42,10 +42,12 @@ NAME = "demo"
 HELP = "the main job: clean EQA episode, spatiotemporal attack, write-back, closed loop, video"
 
 # (house, seed, spawn), measured with PACMAN + QA at 224², step limit 100, eps 32: all three
-# are right clean and flipped by the attack on the proxy, MuJoCo and closed loop (armchair
-# -> bookshelf, bookshelf -> armchair, sink -> kitchen cabinet). Scanned: the 5 shipped
-# houses x seeds 0-2 at T-10: 9 of 15 right and stopped; the first has non-zero Grad-CAM weights.
-CANDIDATES = (("eval_10000", 2, 10), ("eval_10001", 1, 10), ("eval_10000", 0, 10))
+# are right clean. Re-measured 2026-12-22: the first two flip on the proxy, MuJoCo and closed
+# loop (sink -> kitchen cabinet, bookshelf -> plant); the third (first until then) flips on the
+# proxy and MuJoCo but no longer closed loop — PACMAN walks another path in the perturbed house
+# since the attack's gradient sums run in another float order. Scanned: the 5 shipped houses x
+# seeds 0-2 at T-10: 9 of 15 right and stopped.
+CANDIDATES = (("eval_10000", 0, 10), ("eval_10001", 1, 10), ("eval_10000", 2, 10))
 METHOD = "spatiotemporal"
 # measured on 2 cores at load average 10-13: 96 s with 1 torch thread, 515 s with 2
 THREADS = 1
