@@ -54,7 +54,7 @@ def run(args) -> dict:
                                                      batch_views=batched))(scene, evaluate=False)
             cmp["batched" if batched else "per_view"] = {
                 "optimise_s": r.timings["optimise"], "profile": r.extra["profile"]}
-        with _resorting_stacks():
+        with resorting_stacks():
             r = attacks.get("spatiotemporal", **dict(params, steps=args.compare_steps))(
                 scene, evaluate=False)
         cmp["resorted"] = {"optimise_s": r.timings["optimise"], "profile": r.extra["profile"]}
@@ -67,7 +67,7 @@ def run(args) -> dict:
 
 
 @contextlib.contextmanager
-def _resorting_stacks():
+def resorting_stacks():
     """Stacked sampling plans forget their parts: the backward builds (argsorts) the whole
     stack's transpose every iteration, as before the parts' transposes were reused."""
     from mjembodied.render.proxy.texture import SamplingPlan

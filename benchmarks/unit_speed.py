@@ -30,22 +30,19 @@ def before():
     stack's transpose, every iteration for a new stack) and environments recompile at their
     first reset."""
     from mjembodied.env.registry import HouseEnvironment
-    from mjembodied.render.proxy.texture import SamplingPlan
-    concat, init = SamplingPlan.concat, HouseEnvironment.__init__
 
-    def without_parts(plans, offsets):
-        plan = concat(plans, offsets)
-        plan._parts = None
-        return plan
+    from .attack_speed import resorting_stacks
+    init = HouseEnvironment.__init__
 
     def recompiling(self, *args, **kwargs):
         init(self, *args, **kwargs)
         self._mjcf_never_compiled = True
-    SamplingPlan.concat, HouseEnvironment.__init__ = staticmethod(without_parts), recompiling
+    HouseEnvironment.__init__ = recompiling
     try:
-        yield
+        with resorting_stacks():
+            yield
     finally:
-        SamplingPlan.concat, HouseEnvironment.__init__ = staticmethod(concat), init
+        HouseEnvironment.__init__ = init
 
 
 def pick(args):
