@@ -22,6 +22,7 @@ Examples:
   mjembodied benchmark --models oracle --answerers qa --methods spatiotemporal --eps 8 --sweep spatiotemporal.k=1,2,3,4,5 --out out/k
   mjembodied benchmark --preset paper --estimate --costs out/bench --out out/paper
   mjembodied benchmark --preset paper --sample 96 --out out/paper   (then: --estimate --sample 96)
+  mjembodied benchmark --preset paper --shard 3/16 --out out/paper_3   (then: --merge out/paper_* --out out/paper)
   mjembodied benchmark --preset paper --executor ray --ray-address HEAD:6379 --out out/paper
 """
 
@@ -156,6 +157,14 @@ def add_arguments(parser) -> None:
                         "with a 95%% interval")
     r.add_argument("--sample-seed", type=nonnegative_int, default=0, metavar="S",
                    help="seed of --sample's draw (default 0)")
+    r.add_argument("--shard", default=None, metavar="I/N",
+                   help="run only shard I of N (0 <= I < N) of the grid, a seeded random "
+                        "split, into its own --out (e.g. one per machine or SLURM array task: "
+                        "--shard $SLURM_ARRAY_TASK_ID/16); then --merge the folders")
+    r.add_argument("--merge", nargs="+", default=None, metavar="DIR",
+                   help="run nothing: copy the rows (and videos) of these results folders "
+                        "(the shards of the same grid options) into --out and write the "
+                        "grid's report there")
     r.add_argument("--retry-errors", action="store_true",
                    help="run again the units whose stored row is an error (status error in "
                         "report.md); their old rows are removed first")
@@ -292,6 +301,13 @@ def run(args) -> int:
     units = all_units(grids_from_args(args))
     meta = {"preset": args.preset, "command": command, "workers": args.workers,
             "executor": args.executor}
+    if args.merge is not None:
+        return _merge(units, out, args, meta)
+    if args.shard is not None:
+        from ..bench.shard import parse_shard, shard
+        index, count = parse_shard(args.shard)
+        units = shard(units, index, count)
+        meta["shard"] = f"{index}/{count}"
     if args.estimate:
         return _estimate(units, args)
     print(f"{len(units)} units -> {out}", file=sys.stderr, flush=True)
@@ -304,6 +320,32 @@ def run(args) -> int:
     print(f"ran {summary['ran']} units in {summary['wall_s']:.0f} s "
           f"({summary['already_done']} were done before)", file=sys.stderr)
     _print_summary(summary["results"], out)
+    return 0
+
+
+def _merge(units, out, args, meta) -> int:
+    import sys
+
+    from ..bench.runner import finish
+    from ..bench.shard import merge
+    from ..bench.store import ResultsStore
+    from ..bench.videos import make_videos
+    if args.shard is not None or args.sample is not None or args.limit is not None:
+        raise ValueError("--merge runs nothing: give it the whole grid's options, without "
+                         "--shard, --sample or --limit")
+    c = merge(out, units, args.merge, meta)
+    print(f"merged {c['merged']} rows from {len(c['sources'])} folders into {out} "
+          f"({c['kept']} already there kept; {c['outside']} rows of other grids left out)",
+          file=sys.stderr)
+    if c["outside"]:
+        print("  rows of other grids: were those folders run with other options? give "
+              "--merge the same grid options (--preset, --group, ...) as the shards",
+              file=sys.stderr)
+    if args.videos:
+        make_videos(out, units, ResultsStore(out).rows(), args.videos,
+                    log=lambda text: print(text, file=sys.stderr, flush=True),
+                    threads=args.threads)
+    _print_summary(finish(out, units, meta=meta), out)
     return 0
 
 

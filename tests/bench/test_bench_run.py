@@ -181,3 +181,30 @@ def test_sigkill_of_a_process_pool_run_then_resume(reference, tmp_path):
     proc = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=900)
     assert proc.returncode == 0, proc.stderr
     assert _rows(out) == _rows(reference)
+
+
+def test_shards_run_apart_and_merge_into_the_whole_grid(reference, tmp_path, capsys):
+    """--shard 0/2 and 1/2 into two folders, then --merge: the reference run's rows and
+    aggregate; merging again adds nothing; a folder of another grid is left out."""
+    from mjembodied.cli import main
+    parts = [tmp_path / f"part{i}" for i in range(2)]
+    for i, part in enumerate(parts):
+        assert main(ARGS + ["--shard", f"{i}/2", "--videos", "0", "--out", str(part)]) == 0
+    assert sorted(len(_rows(p)) for p in parts) == [1, 2]
+    assert json.loads((parts[0] / "plan.json").read_text())["meta"]["shard"] == "0/2"
+    merged = tmp_path / "merged"
+    argv = ARGS + ["--merge", *map(str, parts), "--videos", "0", "--out", str(merged)]
+    capsys.readouterr()
+    assert main(argv) == 0
+    assert "merged 3 rows from 2 folders" in capsys.readouterr().err
+    assert _rows(merged) == _rows(reference)
+    ref, res = (json.loads((d / "results.json").read_text()) for d in (reference, merged))
+    assert res["units"] == ref["units"] and res["table1"] == ref["table1"]
+    other = tmp_path / "other"
+    assert main(ARGS[:-2] + ["--workers", "1", "--methods", "clean", "--spawns", "3",
+                             "--videos", "0", "--out", str(other)]) == 0
+    assert main(ARGS + ["--merge", *map(str, parts), str(other), "--videos", "0",
+                        "--out", str(merged)]) == 0
+    err = capsys.readouterr().err
+    assert "merged 0 rows from 3 folders" in err and "3 already there kept; 1 rows of other" in err
+    assert _rows(merged) == _rows(reference)

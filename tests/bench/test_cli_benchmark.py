@@ -62,6 +62,10 @@ def test_sweep_runs_each_value_once_beside_the_other_methods():
     (["--estimate", "--preset", "ci"], "--costs: no results.jsonl"),
     (["--preset", "paper", "--group", "generalisaton"], "did you mean 'generalisation'"),
     (["--group", "main"], "give --preset too"),
+    (["--shard", "2/2"], "--shard: expected I/N with 0 <= I < N"),
+    (["--shard", "a/b"], "--shard: expected I/N"),
+    (["--merge", "nowhere"], "--merge: no results.jsonl in nowhere"),
+    (["--merge", "nowhere", "--shard", "0/2"], "without --shard, --sample or --limit"),
 ])
 def test_bad_options_are_user_errors(argv, message, tmp_path, capsys):
     assert main(["benchmark", *argv, "--out", str(tmp_path / "o")]) == 2
@@ -109,3 +113,19 @@ def test_a_sample_is_uniform_seeded_and_scales_to_the_grid():
         sampled_estimate(units, 20, 3, rows[:1])
     with pytest.raises(ValueError, match="--sample must be >= 1"):
         sample(units, 0)
+
+
+def test_shards_are_disjoint_balanced_seeded_and_cover_the_grid():
+    from mjembodied.bench import UnitSpec
+    from mjembodied.bench.shard import shard
+    units = [UnitSpec.make(method=m, spawn=s) for m in ("clean", "pgd", "gaussian")
+             for s in range(1, 34)]
+    parts = [shard(units, i, 4) for i in range(4)]
+    assert sorted(len(p) for p in parts) == [24, 25, 25, 25]
+    keys = [u.key for p in parts for u in p]
+    assert len(set(keys)) == len(units) and set(keys) == {u.key for u in units}
+    assert all(p == [u for u in units if u in p] for p in parts)         # plan order
+    assert parts[1] == shard(units, 1, 4) and parts[1] != shard(units, 1, 4, seed=1)
+    assert all(len({u.method for u in p}) == 3 for p in parts)           # not one method each
+    with pytest.raises(ValueError, match="need 0 <= index < count"):
+        shard(units, 4, 4)
