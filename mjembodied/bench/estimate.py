@@ -3,11 +3,14 @@
 The model, per unit: ``attack`` CPU seconds per optimisation iteration of its method
 (measured: the attack stage ÷ its iterations) × its iterations (``steps`` param, else the
 iterations measured for the method without a ``steps`` param — gaussian draws once — else 60),
-plus ``evaluation`` CPU seconds per episode step per closed-loop run (measured: everything
-but the attack ÷ (runs × episode poses), runs = the clean episode + each black-box setting
-+ white box + cross-model navigators + two per generalisation question and start point + one
-per extra episode of a generalising attack) × the unit's runs × its expected episode poses
-(measured steps / spawn ratio × spawn + 1). Stage times are wall clock; each row's CPU / wall
+plus the closed-loop runs' cost: runs × (``eval_cpu_s_per_run`` + ``eval_cpu_s_per_run_pose``
+× poses), runs = the clean episode + each black-box setting + white box + cross-model
+navigators + two per generalisation question and start point + one per extra episode of a
+generalising attack, poses = the expected episode poses (measured steps ÷ spawns, summed
+over the rows, × spawn + 1). The two evaluation costs are a least-squares fit of everything
+but the attack over the rows (a run's fixed cost — loading the house, the models, a
+renderer — and its cost per pose); without a fixed part the near spawns' overhead would be
+charged per pose and the far spawns overestimated. Rows that cannot separate the two (one episode length) give a cost per pose only. Stage times are wall clock; each row's CPU / wall
 ratio turns them into CPU seconds, so the estimate does not depend on how loaded the
 machine that measured them was (one unit = one thread). Methods never measured take the
 mean per-iteration cost of the measured attacks (named in ``unmeasured``).
@@ -39,7 +42,7 @@ def calibrate(rows) -> dict:
     """Per-iteration attack CPU s per method, evaluation CPU s per run-pose, poses/spawn."""
     per_iter = collections.defaultdict(list)
     default_iters = collections.defaultdict(list)
-    eval_cost, pose_ratio = [], []
+    evals, poses_sum, spawn_sum = [], 0, 0
     for r in rows:
         t = r.get("timing") or {}
         wall, cpu = t.get("wall_s"), t.get("cpu_s")
@@ -56,17 +59,32 @@ def calibrate(rows) -> dict:
                 default_iters[spec["method"]].append(iters)
         poses = (r.get("episode") or {}).get("steps")
         if poses is not None:
-            eval_cost.append((cpu - attack_s) / (_runs(spec) * (poses + 1)))
+            evals.append((_runs(spec), poses + 1, cpu - attack_s))
             if spec["spawn"] > 0:
-                pose_ratio.append(poses / spec["spawn"])
-    if not eval_cost:
+                poses_sum, spawn_sum = poses_sum + poses, spawn_sum + spec["spawn"]
+    if not evals:
         raise ValueError("no measured rows with timings to calibrate on; give --costs a "
                          "results.jsonl (or its folder) of a finished run, e.g. --preset quick")
     mean = lambda v: sum(v) / len(v)  # noqa: E731
+    per_run, per_pose = _fit_runs(evals)
     return {"attack_iter_cpu_s": {m: mean(v) for m, v in per_iter.items()},
             "default_iterations": {m: mean(v) for m, v in default_iters.items()},
-            "eval_cpu_s_per_run_pose": mean(eval_cost),
-            "poses_per_spawn": mean(pose_ratio) if pose_ratio else 1.0}
+            "eval_cpu_s_per_run": per_run, "eval_cpu_s_per_run_pose": per_pose,
+            "poses_per_spawn": poses_sum / spawn_sum if spawn_sum else 1.0}
+
+
+def _fit_runs(evals) -> tuple[float, float]:
+    """(fixed CPU s a run, CPU s a run-pose): least squares of ``cost ≈ runs × (a + b ×
+    poses)`` over (runs, poses, cost) triples; both >= 0, else b alone (Σ cost ÷ Σ runs ×
+    poses: the rows' total exactly)."""
+    import numpy as np
+    x = np.array([(r, r * p) for r, p, _ in evals], dtype=float)
+    y = np.array([c for _, _, c in evals], dtype=float)
+    alone = (0.0, float(y.sum() / x[:, 1].sum()))
+    if len(evals) < 2 or np.linalg.matrix_rank(x, tol=1e-9 * float(np.abs(x).max())) < 2:
+        return alone
+    (a, b), *_ = np.linalg.lstsq(x, y, rcond=None)
+    return (float(a), float(b)) if a >= 0 and b >= 0 else alone
 
 
 def unit_cpu_s(u, cal: dict) -> float:
@@ -74,7 +92,8 @@ def unit_cpu_s(u, cal: dict) -> float:
     (:func:`calibrate`); a method never measured takes the mean per-iteration attack cost."""
     measured = cal["attack_iter_cpu_s"]
     spec = u.to_json()
-    cost = _runs(spec) * (cal["poses_per_spawn"] * u.spawn + 1) * cal["eval_cpu_s_per_run_pose"]
+    poses = cal["poses_per_spawn"] * u.spawn + 1
+    cost = _runs(spec) * (cal.get("eval_cpu_s_per_run", 0.0) + poses * cal["eval_cpu_s_per_run_pose"])
     if u.method != CLEAN:
         steps = spec["params"].get("steps", cal["default_iterations"].get(u.method, DEFAULT_STEPS))
         fallback = sum(measured.values()) / len(measured) if measured else 0.0

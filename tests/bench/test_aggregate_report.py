@@ -171,12 +171,14 @@ def test_estimate_scales_measured_costs():
     rows = [r for r in _rows() if r["status"] == "ok"]
     # calibration: per unit 5 s CPU over 10 s wall → k = 0.5; attack 4 s wall = 2 s CPU over
     # 20 iterations = 0.1 s/iteration; evaluation (5 − 2) s over runs × 11 poses (attack
-    # units: 1 + 2 settings + white + 1 cross = 5 runs), clean 5 − 0 s over 4 runs × 11
+    # units: 1 + 2 settings + white + 1 cross = 5 runs), clean 5 − 0 s over 4 runs × 11; one
+    # episode length, so no fixed cost a run: 8 s over 99 run-poses
     est = estimate([UnitSpec.make(method="spatiotemporal", eps=32, params={"steps": 60},
                                   spawn=14, cross=("nav-gru",))], rows)
     cal = est["calibration"]
     assert cal["attack_iter_cpu_s"]["spatiotemporal"] == pytest.approx(0.1)
-    assert cal["eval_cpu_s_per_run_pose"] == pytest.approx((3 / 55 + 5 / 44) / 2)
+    assert cal["eval_cpu_s_per_run_pose"] == pytest.approx(8 / 99)
+    assert cal["eval_cpu_s_per_run"] == 0.0
     assert cal["poses_per_spawn"] == pytest.approx(10 / 7)
     expect = 60 * 0.1 + 5 * (10 / 7 * 14 + 1) * cal["eval_cpu_s_per_run_pose"]
     assert est["cpu_s"] == pytest.approx(expect)
@@ -187,6 +189,28 @@ def test_estimate_scales_measured_costs():
                                   gen_starts=2)], rows)
     assert gen["cpu_s"] == pytest.approx(60 * 0.1 + (5 + 10) * (10 / 7 * 14 + 1)
                                          * cal["eval_cpu_s_per_run_pose"])
+
+
+def test_the_cost_model_separates_a_runs_fixed_cost_from_its_poses():
+    """Rows whose evaluation costs 2 s a run + 0.05 s a run-pose (spawns 5..50): the fit finds
+    both, and the model of the same units is their measured total; a cost per pose alone
+    (the near spawns' overhead charged per pose) would overestimate the far ones."""
+    from mjembodied.bench import estimate
+    rows, units = [], []
+    for spawn in (5, 10, 20, 50):
+        u = UnitSpec.make(method="clean", spawn=spawn, settings=("own", "hard"), white=True)
+        runs, poses = 3, 2 * spawn            # clean: the recorded episode, hard, white
+        cpu = runs * (2.0 + 0.05 * (poses + 1))
+        rows.append({"key": u.key, "spec": u.to_json(), "status": "ok",
+                     "episode": {"steps": poses},
+                     "timing": {"wall_s": cpu, "cpu_s": cpu, "stages": {}}})
+        units.append(u)
+    est = estimate(units, rows)
+    cal = est["calibration"]
+    assert cal["eval_cpu_s_per_run"] == pytest.approx(2.0)
+    assert cal["eval_cpu_s_per_run_pose"] == pytest.approx(0.05)
+    assert cal["poses_per_spawn"] == pytest.approx(2.0)
+    assert est["cpu_s"] == pytest.approx(sum(r["timing"]["cpu_s"] for r in rows))
 
 
 def test_progress_eta_follows_the_cost_model_not_the_first_units():
