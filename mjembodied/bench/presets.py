@@ -19,14 +19,12 @@
   per house and spawn, spawns T₋7 / 15 / 29 (paper-matched) and T₋10 / 30 / 50: Table 1
   (four navigators × clean, gaussian, meshadv, zeng, spatiotemporal at 32/255, spatiotemporal
   at 8/255, each with the other three navigators as cross-model), EVR, the navigation attack,
-  generalisation (Q / T), ablations (K, M, ε, texture vs shape, PNG vs JPEG, transfer_eot).
-  8160 units. Its run time, estimated from measured per-unit cost
-  (``mjembodied benchmark --preset paper --estimate --costs DIR``: the CPU seconds of DIR's
-  rows scaled per attack iteration and per episode step, :mod:`~mjembodied.bench.estimate`):
-  about 107 CPU hours, i.e. about 53 h with 2 workers on an idle 2-core machine (costs of a
-  ``quick`` run plus one T₋15 episode of every paper method at its default 60 iterations,
-  measured 2026-12 here; the estimator predicted 319 and 546 CPU s for two quick-sized runs
-  that measured 350 and 470 s). Spatiotemporal units are 40 % of it, meshadv / zeng 35 %.
+  generalisation (Q / T), ablations on 12 of the houses at T₋15 (K and M on the oracle's path
+  at 8/255; ε; texture vs shape; PNG vs JPEG; transfer_eot; PACMAN at 32/255 otherwise).
+  8160 units. Its run time, measured on a uniform random 96 of them (``--sample 96``, then
+  ``--estimate --sample 96``; 2026-12-22, before K and M moved to the oracle's path): 66.7
+  CPU hours [95 % 60.3, 73.1], 33 h with 2 workers on an idle 2-core machine
+  (docs/scaling.md).
 
 ``preset(name, **overrides)`` returns the grids, with overrides (houses, spawns, episodes,
 navigators, methods, eps, settings, ...) applied to the main grid(s).
@@ -81,10 +79,14 @@ def _paper() -> list[Grid]:
              gen_questions=3, gen_starts=3, group="generalisation", **abl),
         Grid(task="eqa", spawns=(15,), methods=("spatiotemporal",), eps=(4, 8, 16, 32),
              group="eps", **abl),
-        Grid(task="eqa", spawns=(15,), methods=("spatiotemporal",), eps=(32,), group="k",
-             variants=tuple((f"k={k}", {"k": k}) for k in (1, 2, 4, 5)), **abl),
-        Grid(task="eqa", spawns=(15,), methods=("spatiotemporal",), eps=(32,), group="m",
-             variants=tuple((f"m={m}", {"m": m}) for m in (1, 2, 3, 4, 5, 6)), **abl),
+        # K and M on the oracle's path at 8/255: PACMAN answers a third right at T-15 and
+        # 32/255 leaves only its unflippable answers, so every K and M would tie there
+        Grid(task="eqa", spawns=(15,), methods=("spatiotemporal",), eps=(8,), group="k",
+             variants=tuple((f"k={k}", {"k": k}) for k in (1, 2, 4, 5)),
+             **dict(abl, navigators=("oracle",))),
+        Grid(task="eqa", spawns=(15,), methods=("spatiotemporal",), eps=(8,), group="m",
+             variants=tuple((f"m={m}", {"m": m}) for m in (1, 2, 3, 4, 5, 6)),
+             **dict(abl, navigators=("oracle",))),
         Grid(task="eqa", spawns=(15,), methods=("pgd", "shape", "meshadv"), eps=(32,),
              params={"meshadv": {"vertices": True}}, group="texture_vs_shape", **abl),
         Grid(task="eqa", spawns=(15,), methods=("spatiotemporal",), eps=(32,),
