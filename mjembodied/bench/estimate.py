@@ -1,8 +1,10 @@
 """Run-time estimate of a unit list from measured per-unit cost (another run's rows).
 
-The model, per unit: ``attack`` CPU seconds per optimisation iteration of its method
-(measured: the attack stage ÷ its iterations) × its iterations (``steps`` param, else the
-iterations measured for the method without a ``steps`` param — gaussian draws once — else 60),
+The model, per unit: ``attack`` CPU seconds per optimisation iteration and episode of its
+method (measured: the attack stage ÷ its iterations ÷ its episodes, 1 + a generalising
+attack's ``also_questions`` + ``also_starts``) × its iterations (``steps`` param, else the
+iterations measured for the method without a ``steps`` param — gaussian draws once — else 60)
+× its episodes,
 plus the closed-loop runs' cost: runs × (``eval_cpu_s_per_run`` + ``eval_cpu_s_per_run_pose``
 × poses), runs = the clean episode + each black-box setting + white box + cross-model
 navigators + two per generalisation question and start point + one per extra episode of a
@@ -38,6 +40,12 @@ def _runs(spec: dict) -> int:
     return max(1, n)
 
 
+def _episodes(spec: dict) -> int:
+    """The episodes one attack optimises against: its own and a generalising attack's."""
+    params = spec.get("params") or {}
+    return 1 + int(params.get("also_questions", 0)) + int(params.get("also_starts", 0))
+
+
 def calibrate(rows) -> dict:
     """Per-iteration attack CPU s per method, evaluation CPU s per run-pose, poses/spawn."""
     per_iter = collections.defaultdict(list)
@@ -54,7 +62,7 @@ def calibrate(rows) -> dict:
         spec = r["spec"]
         iters = (r.get("attack") or {}).get("iterations") or 0
         if spec["method"] != CLEAN and iters:
-            per_iter[spec["method"]].append(attack_s / iters)
+            per_iter[spec["method"]].append(attack_s / iters / _episodes(spec))
             if "steps" not in (spec.get("params") or {}):
                 default_iters[spec["method"]].append(iters)
         poses = (r.get("episode") or {}).get("steps")
@@ -97,7 +105,7 @@ def unit_cpu_s(u, cal: dict) -> float:
     if u.method != CLEAN:
         steps = spec["params"].get("steps", cal["default_iterations"].get(u.method, DEFAULT_STEPS))
         fallback = sum(measured.values()) / len(measured) if measured else 0.0
-        cost += steps * measured.get(u.method, fallback)
+        cost += steps * _episodes(spec) * measured.get(u.method, fallback)
     return cost
 
 

@@ -189,6 +189,12 @@ def test_estimate_scales_measured_costs():
                                   gen_starts=2)], rows)
     assert gen["cpu_s"] == pytest.approx(60 * 0.1 + (5 + 10) * (10 / 7 * 14 + 1)
                                          * cal["eval_cpu_s_per_run_pose"])
+    # a generalising attack optimises against 1 + 2 episodes: 3 x the attack, 2 more runs
+    also = estimate([UnitSpec.make(method="spatiotemporal", eps=32, spawn=14, cross=("nav-gru",),
+                                   params={"steps": 60, "also_questions": 1, "also_starts": 1})],
+                    rows)
+    assert also["cpu_s"] == pytest.approx(3 * 60 * 0.1 + (5 + 2) * (10 / 7 * 14 + 1)
+                                          * cal["eval_cpu_s_per_run_pose"])
 
 
 def test_the_cost_model_separates_a_runs_fixed_cost_from_its_poses():
