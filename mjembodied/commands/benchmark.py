@@ -147,7 +147,9 @@ def add_arguments(parser) -> None:
                    help="with --estimate: results.jsonl (or its folder) whose measured unit "
                         "costs to scale (default: --out's)")
     r.add_argument("--report-only", action="store_true",
-                   help="re-aggregate DIR/results.jsonl into results.json and report.md")
+                   help="re-aggregate DIR/results.jsonl into results.json and report.md: "
+                        "over the units of DIR/plan.json (the last run's), or with --preset "
+                        "[--group] over that grid (e.g. several --group runs into one DIR)")
     r.add_argument("--limit", type=positive_int, default=None,
                    help="run at most this many of the remaining units (then report)")
     r.add_argument("--sample", type=positive_int, default=None, metavar="N",
@@ -291,8 +293,10 @@ def run(args) -> int:
     check_executor(args)
     out = Path(args.out)
     command = "mjembodied benchmark " + " ".join(sys.argv[2:]) if len(sys.argv) > 2 else None
-    if args.report_only:
-        res = finish(out)
+    if args.report_only:  # over DIR/plan.json, or over the preset (sections run into DIR)
+        units = all_units(grids_from_args(args)) if args.preset is not None else None
+        res = finish(out, units, meta=None if units is None else
+                     {"preset": args.preset, "command": command})
         _print_summary(res, out)
         return 0
     from ..bench.presets import WORKERS

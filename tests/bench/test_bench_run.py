@@ -208,3 +208,20 @@ def test_shards_run_apart_and_merge_into_the_whole_grid(reference, tmp_path, cap
     err = capsys.readouterr().err
     assert "merged 0 rows from 3 folders" in err and "3 already there kept; 1 rows of other" in err
     assert _rows(merged) == _rows(reference)
+
+
+def test_report_only_with_a_preset_reports_over_that_grid(reference, tmp_path):
+    """--report-only reads DIR/plan.json; with --preset it plans that grid instead (here
+    the ci preset, none of whose units this folder ran: every row is outside it)."""
+    import shutil
+    from mjembodied.cli import main
+    out = tmp_path / "again"
+    out.mkdir()
+    for name in ("results.jsonl", "plan.json"):
+        shutil.copy(reference / name, out / name)
+    assert main(["benchmark", "--report-only", "--out", str(out)]) == 0
+    assert json.loads((out / "results.json").read_text())["units"]["planned"] == 3
+    assert main(["benchmark", "--report-only", "--preset", "ci", "--out", str(out)]) == 0
+    units = json.loads((out / "results.json").read_text())["units"]
+    assert (units["rows"], units["planned"], units["outside_plan"]) == (0, 3, 3)
+    assert (out / "plan.json").read_text() == (reference / "plan.json").read_text()
