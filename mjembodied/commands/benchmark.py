@@ -372,6 +372,13 @@ def _estimate(units, args) -> int:
     if est["unmeasured"]:
         print(f"  not measured in {src} (mean attack cost per iteration assumed): "
               f"{', '.join(est['unmeasured'])}")
+    done = {r["key"] for r in read_rows(Path(args.out) / RESULTS)}
+    left = [u for u in units if u.key not in done]
+    if len(left) < len(units):
+        rest = estimate(left, read_rows(src), workers=args.workers) if left else None
+        print(f"in {args.out}: {len(units) - len(left)} of these units done; the other "
+              f"{len(left)}: " + (f"{_fmt(rest['cpu_s'])} CPU = {_fmt(rest['wall_s'])} wall"
+                                   if rest else "none"))
     if args.sample is not None:
         from ..bench.sample import sampled_estimate
         s = sampled_estimate(units, args.sample, args.sample_seed, read_rows(src), args.workers)

@@ -129,3 +129,17 @@ def test_shards_are_disjoint_balanced_seeded_and_cover_the_grid():
     assert all(len({u.method for u in p}) == 3 for p in parts)           # not one method each
     with pytest.raises(ValueError, match="need 0 <= index < count"):
         shard(units, 4, 4)
+
+
+def test_estimate_counts_the_units_already_run_into_out(tmp_path, capsys):
+    from mjembodied.bench import ResultsStore
+    from mjembodied.bench.grid import all_units
+    units = all_units(_grids("--preset", "ci"))
+    store = ResultsStore(tmp_path / "run")
+    for u in units[:2]:
+        store.append({"key": u.key, "spec": u.to_json(), "label": u.label(), "status": "ok",
+                      "episode": {"steps": 9}, "attack": None,
+                      "timing": {"wall_s": 8.0, "cpu_s": 4.0, "stages": {}}})
+    assert main(["benchmark", "--preset", "ci", "--estimate", "--out", str(tmp_path / "run")]) == 0
+    last = capsys.readouterr().out.splitlines()[-1]
+    assert last.startswith(f"in {tmp_path / 'run'}: 2 of these units done; the other 1: ")
