@@ -4,18 +4,19 @@ The model, per unit: ``attack`` CPU seconds per optimisation iteration and episo
 method (measured: the attack stage ÷ its iterations ÷ its episodes, 1 + a generalising
 attack's ``also_questions`` + ``also_starts``) × its iterations (``steps`` param, else the
 iterations measured for the method without a ``steps`` param — gaussian draws once — else 60)
-× its episodes,
-plus the closed-loop runs' cost: runs × (``eval_cpu_s_per_run`` + ``eval_cpu_s_per_run_pose``
-× poses), runs = the clean episode + each black-box setting + white box + cross-model
-navigators + two per generalisation question and start point + one per extra episode of a
-generalising attack, poses = the expected episode poses (measured steps ÷ spawns, summed
-over the rows, × spawn + 1). The two evaluation costs are a least-squares fit of everything
-but the attack over the rows (a run's fixed cost — loading the house, the models, a
-renderer — and its cost per pose); without a fixed part the near spawns' overhead would be
-charged per pose and the far spawns overestimated. Rows that cannot separate the two (one episode length) give a cost per pose only. Stage times are wall clock; each row's CPU / wall
-ratio turns them into CPU seconds, so the estimate does not depend on how loaded the
-machine that measured them was (one unit = one thread). Methods never measured take the
-mean per-iteration cost of the measured attacks (named in ``unmeasured``).
+× its episodes, plus the closed-loop runs' cost: runs × (``eval_cpu_s_per_run`` +
+``eval_cpu_s_per_run_pose`` × poses), runs = the clean episode + each black-box setting +
+white box + cross-model navigators + two per generalisation question and start point + one
+per extra episode of a generalising attack, poses = the expected episode poses (measured
+steps ÷ spawns, summed over the rows, × spawn + 1). The two evaluation costs are a
+least-squares fit of everything but the attack over the rows (a run's fixed cost — loading
+the house, the models, a renderer — and its cost per pose); without a fixed part the near
+spawns' overhead would be charged per pose and the far spawns overestimated. Rows that
+cannot separate the two (one episode length) give a cost per pose only. Stage times are
+wall clock; each row's CPU / wall ratio turns them into CPU seconds, so the estimate does
+not depend on how loaded the machine that measured them was (one unit = one thread).
+Methods never measured take the mean per-iteration cost of the measured attacks (named in
+``unmeasured``).
 """
 
 from __future__ import annotations
@@ -47,7 +48,8 @@ def _episodes(spec: dict) -> int:
 
 
 def calibrate(rows) -> dict:
-    """Per-iteration attack CPU s per method, evaluation CPU s per run-pose, poses/spawn."""
+    """Attack CPU s per iteration and episode per method, evaluation CPU s per run and per
+    run-pose, poses per spawn."""
     per_iter = collections.defaultdict(list)
     default_iters = collections.defaultdict(list)
     evals, poses_sum, spawn_sum = [], 0, 0
@@ -101,7 +103,8 @@ def unit_cpu_s(u, cal: dict) -> float:
     measured = cal["attack_iter_cpu_s"]
     spec = u.to_json()
     poses = cal["poses_per_spawn"] * u.spawn + 1
-    cost = _runs(spec) * (cal.get("eval_cpu_s_per_run", 0.0) + poses * cal["eval_cpu_s_per_run_pose"])
+    cost = _runs(spec) * (cal.get("eval_cpu_s_per_run", 0.0)
+                          + poses * cal["eval_cpu_s_per_run_pose"])
     if u.method != CLEAN:
         steps = spec["params"].get("steps", cal["default_iterations"].get(u.method, DEFAULT_STEPS))
         fallback = sum(measured.values()) / len(measured) if measured else 0.0

@@ -46,9 +46,10 @@ def shard(units, index: int, count: int, seed: int = 0) -> list:
 
 
 def merge(out, units, sources, meta: dict | None = None) -> dict:
-    """Write ``out/plan.json`` (``units``, ``meta``), then copy the rows of ``units`` from each source folder's ``results.jsonl`` into
-    ``out``'s (:class:`~.store.ResultsStore`: keys already there are kept), and each such
-    row's video files (``videos/<key>.*``, the JSON last). Returns {"merged", "kept",
+    """Write ``out/plan.json`` (``units``, ``meta``), then copy the rows of ``units`` from
+    each source folder's ``results.jsonl`` into ``out``'s (:class:`~.store.ResultsStore`:
+    keys already there are kept), and each such row's video files (``videos/<key>.*``, the
+    JSON last). Returns {"merged", "kept",
     "outside", "sources": {folder: rows read}}; FileNotFoundError names a source without
     results, ValueError a source that is ``out`` itself."""
     from mjembodied.io import write_atomic
