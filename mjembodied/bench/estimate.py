@@ -35,9 +35,8 @@ def _runs(spec: dict) -> int:
         n -= sum(1 for s in spec.get("settings") or [] if s in ("own", "png"))
     else:  # generalisation: each other question / start clean and attacked; a generalising
         # attack's extra episodes (also_questions / also_starts), one each
-        params = spec.get("params") or {}
         n += 2 * (int(spec.get("gen_questions") or 0) + int(spec.get("gen_starts") or 0)) + \
-            int(params.get("also_questions", 0)) + int(params.get("also_starts", 0))
+            _episodes(spec) - 1
     return max(1, n)
 
 
@@ -103,7 +102,7 @@ def unit_cpu_s(u, cal: dict) -> float:
     measured = cal["attack_iter_cpu_s"]
     spec = u.to_json()
     poses = cal["poses_per_spawn"] * u.spawn + 1
-    cost = _runs(spec) * (cal.get("eval_cpu_s_per_run", 0.0)
+    cost = _runs(spec) * (cal["eval_cpu_s_per_run"]
                           + poses * cal["eval_cpu_s_per_run_pose"])
     if u.method != CLEAN:
         steps = spec["params"].get("steps", cal["default_iterations"].get(u.method, DEFAULT_STEPS))

@@ -363,7 +363,8 @@ def _estimate(units, args) -> int:
     if not src.is_file():
         raise FileNotFoundError(f"--costs: no {RESULTS} at {src}; run a preset first (e.g. "
                                 "--preset quick --out DIR) and pass --costs DIR")
-    est = estimate(units, read_rows(src), workers=args.workers)
+    rows = read_rows(src)
+    est = estimate(units, rows, workers=args.workers)
     from ..bench.runner import _fmt
     print(f"{est['units']} units; estimated {_fmt(est['cpu_s'])} CPU = {_fmt(est['wall_s'])} "
           f"wall with {est['workers']} worker(s) on idle cores (costs from {src})")
@@ -372,16 +373,18 @@ def _estimate(units, args) -> int:
     if est["unmeasured"]:
         print(f"  not measured in {src} (mean attack cost per iteration assumed): "
               f"{', '.join(est['unmeasured'])}")
-    done = {r["key"] for r in read_rows(Path(args.out) / RESULTS)}
+    ran = src if args.costs is None else Path(args.out) / RESULTS
+    done = {r["key"] for r in (rows if ran == src else read_rows(ran))}
     left = [u for u in units if u.key not in done]
     if len(left) < len(units):
-        rest = estimate(left, read_rows(src), workers=args.workers) if left else None
+        from ..bench.estimate import unit_cpu_s
+        cpu = sum(unit_cpu_s(u, est["calibration"]) for u in left)
         print(f"in {args.out}: {len(units) - len(left)} of these units done; the other "
-              f"{len(left)}: " + (f"{_fmt(rest['cpu_s'])} CPU = {_fmt(rest['wall_s'])} wall"
-                                   if rest else "none"))
+              f"{len(left)}: " + (f"{_fmt(cpu)} CPU = {_fmt(cpu / est['workers'])} wall"
+                                   if left else "none"))
     if args.sample is not None:
         from ..bench.sample import sampled_estimate
-        s = sampled_estimate(units, args.sample, args.sample_seed, read_rows(src), args.workers)
+        s = sampled_estimate(units, args.sample, args.sample_seed, rows, args.workers)
         lo, hi = s["cpu_ci"]
         part = "" if s["measured"] == s["sampled"] else \
             f" (only {s['measured']} of {s['sampled']} run: the first in plan order, not uniform)"
