@@ -18,13 +18,14 @@
 - ``paper`` — the full grid of issue 22 on 24 evaluation houses (``eval:24``), 2 episodes
   per house and spawn, spawns T₋7 / 15 / 29 (paper-matched) and T₋10 / 30 / 50: Table 1
   (four navigators × clean, gaussian, meshadv, zeng, spatiotemporal at 32/255, spatiotemporal
-  at 8/255, each with the other three navigators as cross-model), EVR, the navigation attack,
+  at 8/255, each with the other three navigators as cross-model; spatiotemporal with the
+  README headline's closed-loop recipe, ``CLOSED_LOOP``), EVR, the navigation attack,
   generalisation (Q / T), ablations on 12 of the houses at T₋15 (K and M on the oracle's path
   at 8/255; ε; texture vs shape; PNG vs JPEG; transfer_eot; PACMAN at 32/255 otherwise).
   8160 units. Its run time, measured on a uniform random 96 of them (``--sample 96``, then
-  ``--estimate --sample 96``; 2026-12-22, before K and M moved to the oracle's path): 66.7
-  CPU hours [95 % 60.3, 73.1], 33 h with 2 workers on an idle 2-core machine
-  (docs/scaling.md).
+  ``--estimate --sample 96``; 2026-12-22, before K and M moved to the oracle's path and
+  Table 1 to ``CLOSED_LOOP``): 66.7 CPU hours [95 % 60.3, 73.1], 33 h with 2 workers on an
+  idle 2-core machine (docs/scaling.md).
 
 ``preset(name, **overrides)`` returns the grids, with overrides (houses, spawns, episodes,
 navigators, methods, eps, settings, ...) applied to the main grid(s).
@@ -40,6 +41,9 @@ PAPER_SPAWNS = (7, 15, 29)       # d_0 of the paper's T-10 / 30 / 50 on our latt
 LATTICE_SPAWNS = (10, 30, 50)    # the project's own T-N
 NAVIGATORS = ("pacman", "nav-gru", "nav-react", "vis-vgg")
 
+# the recipe of the README's headline (closed loop): re-attack while the navigator, re-run on
+# proxy renders of the perturbed house, still answers right (2 rounds), with transfer EOT
+CLOSED_LOOP = {"spatiotemporal": {"rounds": 2, "transfer_eot": True}}
 QUICK_PARAMS = {"pgd": {"steps": 20},
                 "spatiotemporal": {"steps": 40, "eot_batch": 4}}
 
@@ -61,12 +65,12 @@ def _paper() -> list[Grid]:
     houses = tuple(house_list("eval:24"))
     spawns = PAPER_SPAWNS + LATTICE_SPAWNS
     main = dict(houses=houses, episodes=2, settings=("own", "shadows_msaa", "hard"))
+    table1 = dict(main, task="eqa", spawns=spawns, navigators=NAVIGATORS, cross=NAVIGATORS,
+                  params=CLOSED_LOOP, group="main")
     grids = [
-        Grid(task="eqa", spawns=spawns, navigators=NAVIGATORS, cross=NAVIGATORS,
-             methods=("clean", "gaussian", "meshadv", "zeng", "spatiotemporal"), eps=(32,),
-             group="main", **main),
-        Grid(task="eqa", spawns=spawns, navigators=NAVIGATORS, cross=NAVIGATORS,
-             methods=("spatiotemporal",), eps=(8,), group="main", **main),
+        Grid(methods=("clean", "gaussian", "meshadv", "zeng", "spatiotemporal"), eps=(32,),
+             **table1),
+        Grid(methods=("spatiotemporal",), eps=(8,), **table1),
         Grid(task="evr", spawns=(6,), navigators=("oracle",), answerers=("evr",),
              methods=("clean", "gaussian", "meshadv", "zeng", "spatiotemporal"), eps=(32,),
              group="main", **main),
