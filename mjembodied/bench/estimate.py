@@ -15,8 +15,10 @@ spawns' overhead would be charged per pose and the far spawns overestimated. Row
 cannot separate the two (one episode length) give a cost per pose only. Stage times are
 wall clock; each row's CPU / wall ratio turns them into CPU seconds, so the estimate does
 not depend on how loaded the machine that measured them was (one unit = one thread).
-Methods never measured take the mean per-iteration cost of the measured attacks (named in
-``unmeasured``).
+An attack with closed-loop ``rounds`` is its own cost class (``spatiotemporal+rounds``:
+each round re-runs the attack against more episodes and rolls the agent out, all inside the
+attack stage); unmeasured, it takes its method's plain cost. Methods never measured take the
+mean per-iteration cost of the measured attacks (named in ``unmeasured``).
 """
 
 from __future__ import annotations
@@ -46,6 +48,12 @@ def _episodes(spec: dict) -> int:
     return 1 + int(params.get("also_questions", 0)) + int(params.get("also_starts", 0))
 
 
+def cost_class(spec: dict) -> str:
+    """The method, ``+rounds`` when the attack runs closed-loop rounds."""
+    rounds = int((spec.get("params") or {}).get("rounds", 0) or 0)
+    return spec["method"] + ("+rounds" if rounds and spec["method"] != CLEAN else "")
+
+
 def calibrate(rows) -> dict:
     """Attack CPU s per iteration and episode per method, evaluation CPU s per run and per
     run-pose, poses per spawn."""
@@ -63,9 +71,9 @@ def calibrate(rows) -> dict:
         spec = r["spec"]
         iters = (r.get("attack") or {}).get("iterations") or 0
         if spec["method"] != CLEAN and iters:
-            per_iter[spec["method"]].append(attack_s / iters / _episodes(spec))
+            per_iter[cost_class(spec)].append(attack_s / iters / _episodes(spec))
             if "steps" not in (spec.get("params") or {}):
-                default_iters[spec["method"]].append(iters)
+                default_iters[cost_class(spec)].append(iters)
         poses = (r.get("episode") or {}).get("steps")
         if poses is not None:
             evals.append((_runs(spec), poses + 1, cpu - attack_s))
@@ -105,9 +113,10 @@ def unit_cpu_s(u, cal: dict) -> float:
     cost = _runs(spec) * (cal["eval_cpu_s_per_run"]
                           + poses * cal["eval_cpu_s_per_run_pose"])
     if u.method != CLEAN:
-        steps = spec["params"].get("steps", cal["default_iterations"].get(u.method, DEFAULT_STEPS))
+        c, iters = cost_class(spec), cal["default_iterations"]
+        steps = spec["params"].get("steps", iters.get(c, iters.get(u.method, DEFAULT_STEPS)))
         fallback = sum(measured.values()) / len(measured) if measured else 0.0
-        cost += steps * _episodes(spec) * measured.get(u.method, fallback)
+        cost += steps * _episodes(spec) * measured.get(c, measured.get(u.method, fallback))
     return cost
 
 
@@ -116,12 +125,12 @@ def estimate(units, rows, workers: int = 1) -> dict:
     "unmeasured"} for ``units`` (UnitSpecs) from measured ``rows``."""
     cal = calibrate(rows)
     per = collections.defaultdict(lambda: {"units": 0, "cpu_s": 0.0})
-    unmeasured = {u.method for u in units
-                  if u.method != CLEAN and u.method not in cal["attack_iter_cpu_s"]}
+    unmeasured = {cost_class(u.to_json()) for u in units if u.method != CLEAN}
+    unmeasured -= set(cal["attack_iter_cpu_s"])
     total = 0.0
     for u in units:
         cost = unit_cpu_s(u, cal)
-        d = per[u.method]
+        d = per[cost_class(u.to_json())]
         d["units"] += 1
         d["cpu_s"] += cost
         total += cost
