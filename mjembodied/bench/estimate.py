@@ -15,10 +15,12 @@ spawns' overhead would be charged per pose and the far spawns overestimated. Row
 cannot separate the two (one episode length) give a cost per pose only. Stage times are
 wall clock; each row's CPU / wall ratio turns them into CPU seconds, so the estimate does
 not depend on how loaded the machine that measured them was (one unit = one thread).
-An attack with closed-loop ``rounds`` is its own cost class (``spatiotemporal+rounds``:
-each round re-runs the attack against more episodes and rolls the agent out, all inside the
-attack stage); unmeasured, it takes its method's plain cost. Methods never measured take the
-mean per-iteration cost of the measured attacks (named in ``unmeasured``).
+An attack with a parameter that changes what an iteration costs is its own cost class
+(``spatiotemporal+rounds+transfer_eot``, ``meshadv+vertices``: closed-loop rounds re-run the
+attack against more episodes and roll the agent out inside the attack stage, transfer EOT
+adds a JPEG round trip an iteration, vertices a geometry pass); unmeasured, a class takes
+its method's plain cost. Methods never measured take the mean per-iteration cost of the
+measured attacks (named in ``unmeasured``).
 """
 
 from __future__ import annotations
@@ -48,10 +50,13 @@ def _episodes(spec: dict) -> int:
     return 1 + int(params.get("also_questions", 0)) + int(params.get("also_starts", 0))
 
 
+COSTLY = ("rounds", "transfer_eot", "vertices")  # params that make an iteration dearer
+
+
 def cost_class(spec: dict) -> str:
-    """The method, ``+rounds`` when the attack runs closed-loop rounds."""
-    rounds = int((spec.get("params") or {}).get("rounds", 0) or 0)
-    return spec["method"] + ("+rounds" if rounds and spec["method"] != CLEAN else "")
+    """The method, with ``+name`` for each of ``COSTLY`` its params turn on."""
+    params = spec.get("params") or {}
+    return spec["method"] + "".join(f"+{k}" for k in COSTLY if params.get(k))
 
 
 def calibrate(rows) -> dict:

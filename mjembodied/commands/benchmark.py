@@ -369,9 +369,9 @@ def _estimate(units, args) -> int:
     print(f"{est['units']} units; estimated {_fmt(est['cpu_s'])} CPU = {_fmt(est['wall_s'])} "
           f"wall with {est['workers']} worker(s) on idle cores (costs from {src})")
     for m, d in sorted(est["per_method"].items()):
-        print(f"  {m:22s} {d['units']:6d} units  {_fmt(d['cpu_s']):>8s} CPU")
+        print(f"  {m:36s} {d['units']:6d} units  {_fmt(d['cpu_s']):>8s} CPU")
     if est["unmeasured"]:
-        print(f"  not measured in {src} (assumed: a +rounds class its method's plain cost, "
+        print(f"  not measured in {src} (assumed: a +class its method's plain cost, "
               f"else the mean attack cost per iteration): "
               f"{', '.join(est['unmeasured'])}")
     ran = src if args.costs is None else Path(args.out) / RESULTS

@@ -197,7 +197,7 @@ def test_estimate_scales_measured_costs():
                                           * cal["eval_cpu_s_per_run_pose"])
 
 
-def test_closed_loop_rounds_are_their_own_cost_class():
+def test_costly_params_are_their_own_cost_class():
     """An attack with rounds re-runs inside its attack stage: its rows price rounds units
     only; without such rows a rounds unit takes its method's plain cost, named unmeasured."""
     from mjembodied.bench import estimate
@@ -208,19 +208,19 @@ def test_closed_loop_rounds_are_their_own_cost_class():
     plain = UnitSpec.make(method="spatiotemporal", eps=32, params={"steps": 60}, spawn=14,
                           cross=("nav-gru",))
     alone = estimate([unit], rows)
-    assert alone["unmeasured"] == ["spatiotemporal+rounds"]
+    assert alone["unmeasured"] == ["spatiotemporal+rounds+transfer_eot"]
     assert alone["cpu_s"] == pytest.approx(estimate([plain], rows)["cpu_s"])
     tripled = []
     for r in rows:                       # the same rows run with rounds: 3x the attack stage
         if r["spec"]["method"] == "spatiotemporal":
             r = json.loads(json.dumps(r))
-            r["spec"]["params"] = dict(r["spec"]["params"], rounds=2)
+            r["spec"]["params"] = dict(r["spec"]["params"], rounds=2, transfer_eot=True)
             r["timing"]["stages"]["attack"] *= 3
         tripled.append(r)
     both = estimate([unit, plain], tripled)
     cal = both["calibration"]["attack_iter_cpu_s"]
-    assert cal["spatiotemporal+rounds"] == pytest.approx(0.3)
-    assert both["per_method"]["spatiotemporal+rounds"]["units"] == 1
+    assert cal["spatiotemporal+rounds+transfer_eot"] == pytest.approx(0.3)
+    assert both["per_method"]["spatiotemporal+rounds+transfer_eot"]["units"] == 1
     assert both["per_method"]["spatiotemporal"]["units"] == 1
     assert both["unmeasured"] == ["spatiotemporal"]   # no plain rows left: the mean (0.3)
     assert both["cpu_s"] == pytest.approx(2 * estimate([unit], tripled)["cpu_s"])
