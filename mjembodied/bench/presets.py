@@ -24,7 +24,8 @@
   at 8/255; ε; texture vs shape; PNG vs JPEG; transfer_eot; PACMAN at 32/255 otherwise).
   8160 units. Its run time, measured on a uniform random 96 of them (``--sample 96``, then
   ``--estimate --sample 96``; 2026-12-22, before K and M moved to the oracle's path and
-  Table 1 to ``CLOSED_LOOP``): 66.7 CPU hours [95 % 60.3, 73.1], 33 h with 2 workers on an
+  Table 1 to ``CLOSED_LOOP``): 66.7 CPU hours [95 % 60.3, 73.1]; with both, the cost model
+  on 710 of its units (``--estimate``, 2026-12-23): 149 CPU h, 74 h with 2 workers on an
   idle 2-core machine (docs/scaling.md).
 
 ``preset(name, **overrides)`` returns the grids, with overrides (houses, spawns, episodes,
