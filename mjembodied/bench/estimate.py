@@ -130,8 +130,6 @@ def estimate(units, rows, workers: int = 1) -> dict:
     "unmeasured"} for ``units`` (UnitSpecs) from measured ``rows``."""
     cal = calibrate(rows)
     per = collections.defaultdict(lambda: {"units": 0, "cpu_s": 0.0})
-    unmeasured = {cost_class(u.to_json()) for u in units if u.method != CLEAN}
-    unmeasured -= set(cal["attack_iter_cpu_s"])
     total = 0.0
     for u in units:
         cost = unit_cpu_s(u, cal)
@@ -139,6 +137,7 @@ def estimate(units, rows, workers: int = 1) -> dict:
         d["units"] += 1
         d["cpu_s"] += cost
         total += cost
+    unmeasured = set(per) - set(cal["attack_iter_cpu_s"]) - {CLEAN}
     return {"units": len(units), "cpu_s": total, "wall_s": total / max(1, workers),
             "workers": workers, "per_method": dict(per), "calibration": cal,
             "unmeasured": sorted(unmeasured)}
