@@ -128,6 +128,15 @@ def _header(res) -> list[str]:
     return lines
 
 
+def _without_lone_pools(cells: list) -> list:
+    """Drop a method's "all spawns" row where it pools a single spawn (it repeats that row)."""
+    spawns = {}
+    for c in cells:
+        if c["spawn"] != "all":
+            spawns.setdefault(c["label"], set()).add(c["spawn"])
+    return [c for c in cells if c["spawn"] != "all" or len(spawns.get(c["label"], ())) != 1]
+
+
 def _main_cells(res):
     return [c for c in res["table1"] if c["group"] == "main"]
 
@@ -146,7 +155,7 @@ def _table1(res) -> list[str]:
         for (nav, ans), cs in models.items():
             boxes = closed_loop_boxes(cs)
             for box in boxes:
-                sub = [c for c in cs if c["box"] == box]
+                sub = _without_lone_pools([c for c in cs if c["box"] == box])
                 lines += [f"**{nav} + {ans or 'no answerer'} — {BOX_TITLES.get(box, 'black box — ' + box)}**", "",
                           "| method | spawn | n | d_T | d_Δ | d_min | accuracy |",
                           "|---|---|---|---|---|---|---|"]

@@ -142,9 +142,20 @@ def test_report_renders_from_results_jsonl(tmp_path):
                  "| pacman | 25 % (75 %), 4 | 50 % (75 %), 4 |",
                  "| spatiotemporal@32 | pacman + qa | 3 → 2 of 3 (0.67) | 2 → 1 of 2 (0.50) |"):
         assert part in text, part
+    table1 = text.split("## 2. Transfer")[0]
+    assert "| all spawns |" not in table1        # one spawn: its pooled row would repeat it
+    assert "| clean | all spawns |" in _report_with_spawns(tmp_path / "two", (7, 14))
     for fig in ("transfer.png", "cross_model.png"):
         assert (tmp_path / fig).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert res["timing"]["per_label"]["spatiotemporal@32"]["cpu_s"] == 5.0
+
+
+def _report_with_spawns(out, spawns) -> str:
+    store = ResultsStore(out)
+    for spawn in spawns:
+        store.append(_row("clean", 0, {"own": {"pacman": _entry(True, 1.0)}}, spawn=spawn))
+    finish(out, units=None)
+    return (out / "report.md").read_text()
 
 
 def test_report_says_what_it_leaves_out(tmp_path):
