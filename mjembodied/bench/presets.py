@@ -99,6 +99,11 @@ def _paper() -> list[Grid]:
              **dict(abl, settings=("own", "shadows_msaa", "hard"))),
         Grid(task="eqa", spawns=(15,), methods=("spatiotemporal",), eps=(32,), group="jpeg",
              **dict(abl, settings=("own", "jpeg95", "jpeg75", "jpeg50", "jpeg25"))),
+        # the report's item 4: vanilla vs GT vs AT answerers, each attacked white box, on the
+        # oracle's path (the paper's AT experiment navigates with the oracle)
+        Grid(task="eqa", spawns=(15,), answerers=("qa", "qa-gt", "qa-at"),
+             methods=("clean", "gaussian", "spatiotemporal"), eps=(32,), group="adversarial",
+             **dict(abl, navigators=("oracle",))),
     ]
     return grids
 

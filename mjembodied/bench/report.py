@@ -395,7 +395,9 @@ def _generalisation(res) -> list[str]:
 
 def _adversarial(res) -> list[str]:
     lines = ["## 4. Adversarial training: answerers compared", ""]
-    cells = [c for c in _main_cells(res) if c["spawn"] == "all" and c["box"] in ("white", "own")]
+    own_group = [c for c in res["table1"] if c["group"] == "adversarial"]
+    cells = [c for c in own_group or _main_cells(res)
+             if c["spawn"] == "all" and c["box"] in ("white", "own")]
     answerers = list(dict.fromkeys(c["answerer"] for c in cells if c["task"] == "eqa"))
     if len(answerers) < 2:
         return lines + ["Not run: one answerer only. Give `--answerers qa,qa-gt,qa-at` (the "
@@ -403,14 +405,18 @@ def _adversarial(res) -> list[str]:
                         "`qa@PATH.pt` from `mjembodied train qa --noise-sigma | --adversarial`) "
                         "with methods clean, gaussian and an attack.", ""]
     labels = list(dict.fromkeys(c["label"] for c in cells))
-    lines += ["All spawns pooled; white box / black box (own).", "",
-              "| answerer | " + " | ".join(labels) + " |", "|---|" + "---|" * len(labels)]
-    for a in answerers:
-        row = f"| {a} |"
+    models = list(dict.fromkeys((c["navigator"], c["answerer"]) for c in cells))
+    lines += ["All spawns pooled; cells: white box / black box (own), episodes in brackets. "
+              "Each attack is optimised against the answerer it is evaluated on.", "",
+              "| model | " + " | ".join(labels) + " |", "|---|" + "---|" * len(labels)]
+    for nav, a in models:
+        row = f"| {nav} + {a} |"
         for lab in labels:
-            w = next((c for c in cells if c["answerer"] == a and c["label"] == lab and c["box"] == "white"), None)
-            o = next((c for c in cells if c["answerer"] == a and c["label"] == lab and c["box"] == "own"), None)
-            row += f" {_short(w and w['accuracy'])} / {_short(o and o['accuracy'])} |"
+            w, o = (next((c for c in cells if (c["navigator"], c["answerer"], c["label"],
+                                               c["box"]) == (nav, a, lab, box)), None)
+                    for box in ("white", "own"))
+            n = (w or o or {}).get("n", 0)
+            row += f" {_short(w and w['accuracy'])} / {_short(o and o['accuracy'])} ({n}) |"
         lines.append(row)
     return lines + [""]
 
@@ -418,7 +424,7 @@ def _adversarial(res) -> list[str]:
 def _ablations(res, out) -> list[str]:
     lines = ["## 5. Ablations", ""]
     found = dict.fromkeys(c["group"] for c in res["table1"]
-                          if c["group"] not in ("main", "generalisation"))
+                          if c["group"] not in ("main", "generalisation", "adversarial"))
     groups = [g for g in ABLATION_TITLES if g in found] + \
         [g for g in found if g not in ABLATION_TITLES]
     sections = [(g, ABLATION_TITLES.get(g, g), ABLATION_FIGURES.get(g),

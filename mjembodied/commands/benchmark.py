@@ -403,15 +403,17 @@ def _print_summary(res, out) -> None:
         from ..bench.report import closed_loop_boxes  # open loop: report.md
         boxes = closed_loop_boxes(cells)
         print("accuracy, all spawns pooled (n): " + " / ".join(boxes))
-        keys = dict.fromkeys((c["task"], c["target"], c["navigator"], c["label"]) for c in cells)
-        for task, target, nav, label in keys:
+        fields = ("task", "target", "navigator", "answerer", "label")
+        for key in dict.fromkeys(tuple(c[f] for f in fields) for c in cells):
             vals = []
             for b in boxes:
-                c = next((c for c in cells if (c["task"], c["target"], c["navigator"], c["label"], c["box"])
-                          == (task, target, nav, label, b)), None)
+                c = next((c for c in cells if tuple(c[f] for f in fields) == key
+                          and c["box"] == b), None)
                 a = c and c["accuracy"]
                 vals.append("n/a" if not a else f"{100 * a['p']:.0f} % ({a['n']})")
-            print(f"  {task}/{target} {nav:10s} {label:24s} " + " / ".join(vals))
+            task, target, nav, ans, label = key
+            model = f"{nav} + {ans}" if ans else nav
+            print(f"  {task}/{target} {model:16s} {label:24s} " + " / ".join(vals))
     u = res["units"]
     print(f"units: {u['ok']} ok, {u['skipped']} skipped, {u['error']} failed"
           + (f"; {u['outside_plan']} rows of other grids in results.jsonl left out"

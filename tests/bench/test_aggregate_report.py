@@ -19,9 +19,9 @@ def _entry(correct, d_T=1.0, d_0=2.0):
             "d_min": d_T / 2, "steps": 10, "stopped": True, "success": None}
 
 
-def _row(method, seed, runs, open_loop=None, spawn=7, navigator="pacman"):
+def _row(method, seed, runs, open_loop=None, spawn=7, navigator="pacman", **spec_fields):
     spec = UnitSpec.make(house="h", seed=seed, spawn=spawn, navigator=navigator, method=method,
-                         eps=0 if method == "clean" else 32, cross=("nav-gru",))
+                         eps=0 if method == "clean" else 32, cross=("nav-gru",), **spec_fields)
     side = "clean" if method == "clean" else "attacked"
     return {"key": spec.key, "episode_key": spec.episode_key(), "label": spec.label(),
             "spec": spec.to_json(), "status": "ok", "error": None,
@@ -156,6 +156,23 @@ def _report_with_spawns(out, spawns) -> str:
         store.append(_row("clean", 0, {"own": {"pacman": _entry(True, 1.0)}}, spawn=spawn))
     finish(out, units=None)
     return (out / "report.md").read_text()
+
+
+def test_report_compares_answerers_of_the_adversarial_group(tmp_path):
+    store = ResultsStore(tmp_path)
+    for r in _rows():                                  # the main grid: one answerer
+        store.append(r)
+    for ans, right in (("qa", (True, False)), ("qa-at", (True, True))):
+        for method, ok in zip(("clean", "spatiotemporal"), right):
+            nav = _entry(ok)
+            store.append(_row(method, 0, {"white": {"oracle": nav}, "own": {"oracle": nav}},
+                              navigator="oracle", answerer=ans, group="adversarial"))
+    text = (finish(tmp_path, units=None), (tmp_path / "report.md").read_text())[1]
+    section = text.split("## 4. Adversarial training")[1].split("## 5.")[0]
+    assert "| model | clean | spatiotemporal@32 |" in section
+    assert "| oracle + qa | 100 % / 100 % (1) | 0 % / 0 % (1) |" in section
+    assert "| oracle + qa-at | 100 % / 100 % (1) | 100 % / 100 % (1) |" in section
+    assert "pacman + qa" not in section and "adversarial" not in text.split("## 5.")[1]
 
 
 def test_report_says_what_it_leaves_out(tmp_path):

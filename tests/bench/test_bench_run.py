@@ -74,7 +74,9 @@ def test_cli_run_writes_rows_results_and_report(reference, capsys):
     again = (reference / "report.md").read_text()
     body = slice(report.index("## 1."), report.index("## Cost"))
     assert again[again.index("## 1."):again.index("## Cost")] == report[body]
-    assert "accuracy, all spawns pooled (n): white / own / hard\n" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "accuracy, all spawns pooled (n): white / own / hard\n" in out
+    assert "  eqa/qa oracle + qa      clean  " in out
 
 
 def test_a_unit_is_a_pure_function_of_its_spec(reference):

@@ -85,6 +85,8 @@ def test_presets():
     assert all(dict(u.params) == {"rounds": 2, "transfer_eot": True} for u in attacked)
     nav = [u for u in all_units(paper) if u.target == "nav" and u.method != "clean"]
     assert nav and all("rounds" not in dict(u.params) for u in nav)
+    robust = [u for u in all_units(paper) if u.group == "adversarial"]
+    assert {u.answerer for u in robust} == {"qa", "qa-gt", "qa-at"} and len(robust) == 12 * 2 * 3 * 3
     over = preset("paper", navigators=("pacman",))
     assert over[0].navigators == ("pacman",) and over[2].navigators == ("oracle",)  # EVR kept
     with pytest.raises(ValueError, match="did you mean 'quick'"):
