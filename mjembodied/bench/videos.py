@@ -1,7 +1,8 @@
 """The benchmark's episode videos (report section 6): ``DIR/videos/<key>.mp4`` and a still.
 
-For a few units — the first ``n`` (default :data:`DEFAULT`) spatiotemporal units of the main
-grid, in plan order, whose row has a closed-loop result in setting own — the clean episode
+For a few units — ``n`` (default :data:`DEFAULT`) spatiotemporal units of the main grid whose
+row has a closed-loop result in setting own, those whose attack flipped the answer there
+first (:func:`chosen`) — the clean episode
 and the attacked closed-loop episode (black box, the attack's own settings) side by side,
 each view's frame weight drawn and the perturbed objects outlined
 (:func:`mjembodied.eval.video.attack_video`). Per unit:
@@ -66,18 +67,25 @@ def run_unit_keeping(spec: dict, root: str, keys: frozenset) -> dict:
 
 
 def chosen(units, rows, n: int) -> list[tuple[UnitSpec, dict]]:
-    """(spec, row) of the first ``n`` candidates whose row is ok with a closed-loop result
-    (setting own) of its navigator."""
+    """(spec, row) of ``n`` candidates whose row is ok with a closed-loop result (setting own)
+    of its navigator: first those whose attack flipped the answer there (right on the clean
+    episode, wrong attacked: what the video is for), then the others, each in plan order."""
     by_key = {r["key"]: r for r in rows}
-    out = []
+    clean = {(r.get("episode_key"), r.get("spec", {}).get("group")): r for r in rows
+             if r.get("status") == "ok" and r.get("spec", {}).get("method") == "clean"}
+    flipped, others = [], []
     for u in candidates(units):
         r = by_key.get(u.key)
         own = ((r or {}).get("runs") or {}).get("own") or {}
-        if r and r.get("status") == "ok" and own.get(u.navigator):
-            out.append((u, r))
-        if len(out) >= n:
+        if not (r and r.get("status") == "ok" and own.get(u.navigator)):
+            continue
+        c = clean.get((r.get("episode_key"), u.group))
+        was = (((c or {}).get("runs") or {}).get("own") or {}).get(u.navigator) or {}
+        flip = was.get("correct") is True and own[u.navigator].get("correct") is False
+        (flipped if flip else others).append((u, r))
+        if len(flipped) >= n:
             break
-    return out
+    return (flipped + others)[: max(0, int(n))]
 
 
 def paths(out, key: str) -> dict:

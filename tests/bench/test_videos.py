@@ -95,7 +95,7 @@ def test_second_run_skips_the_video_and_a_lost_artifact_is_rebuilt(run):
     assert (out / "units" / key / "attacked_episode.json").is_file()
 
 
-def test_chosen_takes_the_first_ok_closed_loop_units_in_plan_order():
+def test_chosen_takes_flipped_then_the_first_ok_closed_loop_units_in_plan_order():
     def spec(seed, method="spatiotemporal", group="main", settings=("own", "hard")):
         return UnitSpec.make(house="h", seed=seed, method=method, eps=32, group=group,
                              settings=settings)
@@ -109,6 +109,16 @@ def test_chosen_takes_the_first_ok_closed_loop_units_in_plan_order():
             {"key": units[6].key, "status": "ok", "runs": own}]
     assert [u.seed for u, _ in chosen(units, rows, 2)] == [4, 5]
     assert chosen(units, rows, 0) == []
+    # an attack that flipped a right clean answer (seed 5) goes before plan order
+    clean5 = UnitSpec.make(house="h", seed=5, method="clean", eps=0, settings=("own", "hard"))
+    rows[3]["runs"] = {"own": {"pacman": {"correct": False}}}
+    for r, u in ((rows[2], units[5]), (rows[3], units[6])):
+        r.update(episode_key=u.episode_key(), spec=u.to_json())
+    rows.append({"key": clean5.key, "status": "ok", "episode_key": clean5.episode_key(),
+                 "spec": clean5.to_json(), "runs": own})
+    assert units[6].episode_key() == clean5.episode_key()
+    assert [u.seed for u, _ in chosen(units, rows, 2)] == [5, 4]
+    assert [u.seed for u, _ in chosen(units, rows, 1)] == [5]
 
 
 def test_frame_weights_of_dict_and_list_results():
