@@ -21,12 +21,13 @@
   at 8/255, each with the other three navigators as cross-model; spatiotemporal with the
   README headline's closed-loop recipe, ``CLOSED_LOOP``), EVR, the navigation attack,
   generalisation (Q / T), ablations on 12 of the houses at T₋15 (K and M on the oracle's path
-  at 8/255; ε; texture vs shape; PNG vs JPEG; transfer_eot; PACMAN at 32/255 otherwise).
-  8160 units. Its run time, measured on a uniform random 96 of them (``--sample 96``, then
-  ``--estimate --sample 96``; 2026-12-22, before K and M moved to the oracle's path and
-  Table 1 to ``CLOSED_LOOP``): 66.7 CPU hours [95 % 60.3, 73.1]; with both, the cost model
-  on 710 of its units (``--estimate``, 2026-12-23): 149 CPU h, 74 h with 2 workers on an
-  idle 2-core machine (docs/scaling.md).
+  at 8/255; ε; texture vs shape; PNG vs JPEG; transfer_eot; PACMAN at 32/255 otherwise) and
+  the answerers compared (qa / qa-gt / qa-at on the oracle's path, ``adversarial``).
+  8376 units (8160 before the ``adversarial`` group). Its run time, measured on a uniform
+  random 96 of them (``--sample 96``, then ``--estimate --sample 96``; 2026-12-22, before K
+  and M moved to the oracle's path and Table 1 to ``CLOSED_LOOP``): 66.7 CPU hours [95 %
+  60.3, 73.1]; with both, the cost model on 1146 of its units (``--estimate``, 2026-12-23):
+  118 CPU h, 59 h with 2 workers on an idle 2-core machine (docs/scaling.md).
 
 ``preset(name, **overrides)`` returns the grids, with overrides (houses, spawns, episodes,
 navigators, methods, eps, settings, ...) applied to the main grid(s).
