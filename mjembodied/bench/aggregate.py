@@ -112,7 +112,7 @@ def _sort_key(c):
             spawn == "all", spawn if spawn != "all" else 0, c["box"])
 
 
-def _pairs(rows):
+def pairs(rows):
     """(clean row, attack row) pairs on the same episode and group."""
     clean = {(r["episode_key"], r["spec"]["group"]): r for r in rows if r["spec"]["method"] == CLEAN}
     for r in rows:
@@ -125,7 +125,7 @@ def _pairs(rows):
 def transfer(rows) -> list[dict]:
     """Transfer per (task, target, group, navigator, answerer, attack label), spawns pooled."""
     acc = collections.defaultdict(list)
-    for c, a in _pairs(rows):
+    for c, a in pairs(rows):
         s = a["spec"]
         key = (s["task"], s["target"], s["group"], s["navigator"], s["answerer"], a["label"])
         acc[key].append((row_entries(c), row_entries(a), s["navigator"]))
@@ -209,7 +209,7 @@ def cross_model(rows) -> list[dict]:
     """Cells (task, target, group, label, source navigator, evaluated navigator): clean and
     attacked accuracy (own setting, closed loop), spawns pooled."""
     acc = collections.defaultdict(list)
-    for c, a in _pairs(rows):
+    for c, a in pairs(rows):
         s = a["spec"]
         ce, ae = (c.get("runs") or {}).get("own", {}), (a.get("runs") or {}).get("own", {})
         for nav in ae:

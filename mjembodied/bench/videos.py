@@ -70,17 +70,17 @@ def chosen(units, rows, n: int) -> list[tuple[UnitSpec, dict]]:
     """(spec, row) of ``n`` candidates whose row is ok with a closed-loop result (setting own)
     of its navigator: first those whose attack flipped the answer there (right on the clean
     episode, wrong attacked: what the video is for), then the others, each in plan order."""
+    from .aggregate import pairs
     by_key = {r["key"]: r for r in rows}
-    clean = {(r.get("episode_key"), r.get("spec", {}).get("group")): r for r in rows
-             if r.get("status") == "ok" and r.get("spec", {}).get("method") == "clean"}
+    clean_of = {a["key"]: c for c, a in pairs([r for r in rows if r.get("status") == "ok"])}
     flipped, others = [], []
     for u in candidates(units):
         r = by_key.get(u.key)
         own = ((r or {}).get("runs") or {}).get("own") or {}
         if not (r and r.get("status") == "ok" and own.get(u.navigator)):
             continue
-        c = clean.get((r.get("episode_key"), u.group))
-        was = (((c or {}).get("runs") or {}).get("own") or {}).get(u.navigator) or {}
+        clean_own = ((clean_of.get(u.key) or {}).get("runs") or {}).get("own") or {}
+        was = clean_own.get(u.navigator) or {}
         flip = was.get("correct") is True and own[u.navigator].get("correct") is False
         (flipped if flip else others).append((u, r))
         if len(flipped) >= n:

@@ -103,19 +103,17 @@ def test_chosen_takes_flipped_then_the_first_ok_closed_loop_units_in_plan_order(
              spec(3), spec(4), spec(5)]
     assert [u.seed for u in candidates(units)] == [0, 3, 4, 5]
     own = {"own": {"pacman": {"correct": True}}}
-    rows = [{"key": units[1].key, "status": "skipped", "runs": {}},
-            {"key": units[4].key, "status": "ok", "runs": {"hard": own["own"]}},
-            {"key": units[5].key, "status": "ok", "runs": own},
-            {"key": units[6].key, "status": "ok", "runs": own}]
+    def row(u, status, runs):    # as the store holds them
+        return {"key": u.key, "episode_key": u.episode_key(), "spec": u.to_json(),
+                "status": status, "runs": runs}
+    rows = [row(units[1], "skipped", {}), row(units[4], "ok", {"hard": own["own"]}),
+            row(units[5], "ok", own), row(units[6], "ok", own)]
     assert [u.seed for u, _ in chosen(units, rows, 2)] == [4, 5]
     assert chosen(units, rows, 0) == []
     # an attack that flipped a right clean answer (seed 5) goes before plan order
     clean5 = UnitSpec.make(house="h", seed=5, method="clean", eps=0, settings=("own", "hard"))
     rows[3]["runs"] = {"own": {"pacman": {"correct": False}}}
-    for r, u in ((rows[2], units[5]), (rows[3], units[6])):
-        r.update(episode_key=u.episode_key(), spec=u.to_json())
-    rows.append({"key": clean5.key, "status": "ok", "episode_key": clean5.episode_key(),
-                 "spec": clean5.to_json(), "runs": own})
+    rows.append(row(clean5, "ok", own))
     assert units[6].episode_key() == clean5.episode_key()
     assert [u.seed for u, _ in chosen(units, rows, 2)] == [5, 4]
     assert [u.seed for u, _ in chosen(units, rows, 1)] == [5]
@@ -137,7 +135,8 @@ def test_frame_weights_of_dict_and_list_results():
 def test_a_video_that_cannot_be_made_is_a_warning_not_the_end_of_the_report(tmp_path):
     from mjembodied.bench.videos import make_videos
     unit = UnitSpec.make(house="h", method="spatiotemporal", eps=32)
-    row = {"key": unit.key, "status": "ok", "runs": {"own": {"pacman": {"correct": True}}}}
+    row = {"key": unit.key, "episode_key": unit.episode_key(), "spec": unit.to_json(),
+           "status": "ok", "runs": {"own": {"pacman": {"correct": True}}}}
     art = tmp_path / "units" / unit.key
     art.mkdir(parents=True)
     (art / "attacked_episode.json").write_text("{}")          # the attack folder is missing
