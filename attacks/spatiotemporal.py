@@ -255,6 +255,8 @@ class SpatiotemporalAttack(Attack):
         fovy = scene.camera_at(steps[0]).fovy
         pos_of = {s: i for i, s in enumerate(steps)}
         replaceable = set(objective.replaceable)
+        if not replaceable:   # a one-frame EVR episode: its only view holds the target box
+            return [], []
         tops = [s for s in att.top_steps if pos_of[s] in replaceable]      # EVR: not frame 0
         selected = tops or [steps[max(replaceable)]]
         occupancy = None

@@ -221,3 +221,23 @@ def test_realism_terms():
     assert float(palette_distance(off, pal)) == pytest.approx(0.5)
     with pytest.raises(ValueError, match="empty"):
         palette_distance(on, [])
+
+
+def test_evr_attack_of_a_one_frame_episode_has_no_view_to_swap():
+    # an EVR spawn at the target (its T-N path all turns) gives a one-frame episode; frame 0
+    # holds the target box, so no EOT sample may replace a view: the attack runs without them
+    import mjembodied
+    from mjembodied.attacks.scene import AttackScene
+    from mjembodied.episode import get as get_agent
+    from mjembodied.episode import run_episode
+    env = mjembodied.load("evr", house="tests/env/fixtures/tiny_house", seed=0, spawn_steps=0,
+                          image_size=48, max_steps=20)
+    try:
+        ep = run_episode(env, get_agent("oracle"), keep_frames=True, seed=0)
+        assert ep.record["steps"] == 1
+        s = AttackScene.from_episode(env, ep.record, target="evr", frames=ep.frames)
+        r = SpatiotemporalAttack(eps=16 / 255, seed=0, **SMALL)(s, evaluate=False)
+    finally:
+        env.close()
+    assert s.steps_used == [0] and r.extra["eot"] == []
+    assert r.textures and r.loss[-1] <= r.loss[0]
