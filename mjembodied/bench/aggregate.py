@@ -112,12 +112,18 @@ def _sort_key(c):
             spawn == "all", spawn if spawn != "all" else 0, c["box"])
 
 
+def _pair_key(row):
+    # the target too: the navigation attack's grid and Table 1 share clean episodes (same
+    # episode key and group), but only Table 1's clean units run its cross-model navigators
+    return row["episode_key"], row["spec"]["group"], row["spec"].get("target")
+
+
 def pairs(rows):
-    """(clean row, attack row) pairs on the same episode and group."""
-    clean = {(r["episode_key"], r["spec"]["group"]): r for r in rows if r["spec"]["method"] == CLEAN}
+    """(clean row, attack row) pairs on the same episode, group and attack target."""
+    clean = {_pair_key(r): r for r in rows if r["spec"]["method"] == CLEAN}
     for r in rows:
         if r["spec"]["method"] != CLEAN:
-            c = clean.get((r["episode_key"], r["spec"]["group"]))
+            c = clean.get(_pair_key(r))
             if c is not None:
                 yield c, r
 

@@ -202,7 +202,7 @@ def _transfer(res, out) -> list[str]:
               "", head, "|---|---|---|---|" + "---|" * len(settings) + "---|"]
     for t in recs:
         w = t["white"]
-        row = f"| {t['label']} | {t['navigator']} + {t['answerer']} | {w['n'] if w else 0} | " \
+        row = f"| {t['label']} | {_model(t)} | {w['n'] if w else 0} | " \
               f"{_drop(w)} |"
         for s in settings:
             d = t["settings"].get(s)
@@ -227,6 +227,13 @@ def _transfer(res, out) -> list[str]:
     return lines
 
 
+def _model(t) -> str:
+    """``pacman + qa``, with the attack's target where it is not the task's answer (the
+    navigation attack's rows share the navigator, answerer and label with Table 1's)."""
+    name = f"{t['navigator']} + {t['answerer']}"
+    return name if t["target"] in ("qa", "evr") else f"{name}, attack on {t['target']}"
+
+
 def _both_right_table(recs, settings) -> list[str]:
     """The ratio on the episodes right clean under both renderers: a navigator's clean
     paths differ between proxy and MuJoCo too, and the ratio above counts that difference."""
@@ -238,7 +245,7 @@ def _both_right_table(recs, settings) -> list[str]:
             cells.append("n/a" if not b else
                          f"{b['flipped_src']} → {b['flipped_dst']} of {b['n']} "
                          f"({'n/a' if b['ratio'] is None else format(b['ratio'], '.2f')})")
-        rows.append(f"| {t['label']} | {t['navigator']} + {t['answerer']} | "
+        rows.append(f"| {t['label']} | {_model(t)} | "
                     + " | ".join(cells) + " |")
     return ["The same on the episodes answered right clean both on the proxy and under the "
             "setting (the renderers' clean difference left out): flipped on the proxy → "
@@ -271,12 +278,12 @@ def _plt():
 def _transfer_figure(recs, settings, out) -> str | None:
     import numpy as np
     plt = _plt()
-    models = list(dict.fromkeys(f"{t['navigator']} + {t['answerer']}" for t in recs))
+    models = list(dict.fromkeys(_model(t) for t in recs))
     boxes = ["white"] + settings
     fig, axes = plt.subplots(1, len(models), figsize=(max(5, 1.6 * len(recs) / len(models) + 3)
                                                       * len(models), 3.6), squeeze=False)
     for ax, model in zip(axes[0], models):
-        sub = [t for t in recs if f"{t['navigator']} + {t['answerer']}" == model]
+        sub = [t for t in recs if _model(t) == model]
         x = np.arange(len(sub))
         width = 0.8 / len(boxes)
         for i, b in enumerate(boxes):

@@ -126,6 +126,30 @@ def test_cross_model_matrix():
     assert cells["pacman"]["source"] == "pacman" and cells["pacman"]["attacked"]["k"] == 1
 
 
+def test_an_attack_pairs_with_the_clean_unit_of_its_own_target(tmp_path):
+    # the navigation attack's clean units are Table 1's episodes without --cross: a QA attack
+    # paired with them lost its cross-model cells (the paper preset's T-15 matrix vanished)
+    rows = _rows()
+    for seed, cw, co, ch, *_ in EPISODES:
+        rows.append(_row("clean", seed, {"white": {"pacman": _entry(cw)},
+                                         "own": {"pacman": _entry(co)},
+                                         "hard": {"pacman": _entry(ch)}}, target="nav"))
+    res = aggregate(rows)
+    cells = {c["evaluated"]: c for c in res["cross_model"] if c["label"] == "spatiotemporal@32"}
+    assert set(cells) == {"pacman", "nav-gru"} and cells["nav-gru"]["n"] == 4
+    assert [t["target"] for t in res["transfer"]] == ["qa"]   # no nav attack, no nav record
+    # with a navigation attack too, the transfer table names its target
+    rows.append(_row("spatiotemporal", 0, {"white": {"pacman": _entry(True)},
+                                           "own": {"pacman": _entry(True)}}, target="nav"))
+    store = ResultsStore(tmp_path)
+    for r in rows:
+        store.append(r)
+    finish(tmp_path, units=None)
+    text = (tmp_path / "report.md").read_text()
+    assert "| spatiotemporal@32 | pacman + qa, attack on nav | 1 |" in text
+    assert "| spatiotemporal@32 | pacman + qa | 4 |" in text
+
+
 def test_report_renders_from_results_jsonl(tmp_path):
     store = ResultsStore(tmp_path)
     for r in _rows():
