@@ -318,11 +318,16 @@ def _cross(res, out) -> list[str]:
               "evaluated navigator + QA re-run closed loop in MuJoCo (own settings); cells: "
               "attacked accuracy (clean accuracy of that navigator on the same episodes), n.", ""]
     figs = []
-    for label in dict.fromkeys(c["label"] for c in cells):
-        sub = [c for c in cells if c["label"] == label]
+    groups = {}
+    for c in cells:
+        groups.setdefault((c["task"], c["target"], c["label"]), []).append(c)
+    for (task, target, label), sub in groups.items():
+        if not any(c["source"] != c["evaluated"] for c in sub):
+            continue   # a grid without --cross (EVR, the navigation attack): no matrix
         srcs = list(dict.fromkeys(c["source"] for c in sub))
         dsts = list(dict.fromkeys([*srcs, *(c["evaluated"] for c in sub)]))
-        lines += [f"**{label}** ({sub[0]['task']})", "",
+        lines += [f"**{label}** ({TASK_TITLES.get((task, target), f'{task}, target {target}')})",
+                  "",
                   "| optimised on \\ evaluated with | " + " | ".join(dsts) + " |",
                   "|---|" + "---|" * len(dsts)]
         for s in srcs:

@@ -148,6 +148,9 @@ def test_an_attack_pairs_with_the_clean_unit_of_its_own_target(tmp_path):
     text = (tmp_path / "report.md").read_text()
     assert "| spatiotemporal@32 | pacman + qa, attack on nav | 1 |" in text
     assert "| spatiotemporal@32 | pacman + qa | 4 |" in text
+    cross = text.split("### Cross-model transfer")[1].split("## 3.")[0]
+    assert "**spatiotemporal@32** (EQA, attack on the answer (QA))" in cross
+    assert "attack on navigation" not in cross      # its grid ran no other navigator
 
 
 def test_report_renders_from_results_jsonl(tmp_path):
