@@ -47,6 +47,10 @@ TASK_TITLES = {("eqa", "qa"): "EQA, attack on the answer (QA)",
                ("objectnav", "nav"): "ObjectNav, attack on navigation"}
 
 
+def _task_title(task, target) -> str:
+    return TASK_TITLES.get((task, target), f"{task}, target {target}")
+
+
 def closed_loop_boxes(cells) -> list[str]:
     """The closed-loop boxes of ``cells`` in table order: BOX_ORDER, then the other settings
     sorted (the open-loop boxes left out)."""
@@ -151,7 +155,7 @@ def _table1(res) -> list[str]:
         by.setdefault((c["task"], c["target"]), {}).setdefault(
             (c["navigator"], c["answerer"]), []).append(c)
     for (task, target), models in by.items():
-        lines += [f"### {TASK_TITLES.get((task, target), f'{task}, target {target}')}", ""]
+        lines += [f"### {_task_title(task, target)}", ""]
         for (nav, ans), cs in models.items():
             boxes = closed_loop_boxes(cs)
             for box in boxes:
@@ -326,7 +330,7 @@ def _cross(res, out) -> list[str]:
             continue   # a grid without --cross (EVR, the navigation attack): no matrix
         srcs = list(dict.fromkeys(c["source"] for c in sub))
         dsts = list(dict.fromkeys([*srcs, *(c["evaluated"] for c in sub)]))
-        lines += [f"**{label}** ({TASK_TITLES.get((task, target), f'{task}, target {target}')})",
+        lines += [f"**{label}** ({_task_title(task, target)})",
                   "",
                   "| optimised on \\ evaluated with | " + " | ".join(dsts) + " |",
                   "|---|" + "---|" * len(dsts)]
