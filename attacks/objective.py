@@ -21,7 +21,9 @@ Targets:
   Lowering it makes the navigator stop early somewhere, which raises d_T (the paper's
   navigation attack). A product rather than a mean: its gradient goes to the steps where
   stopping is already likeliest (∂ log / ∂p_t = −1 / (1 − p_t)), and one early stop is all
-  the closed loop needs.
+  the closed loop needs. ``horizon`` (a fraction of the trajectory's steps, default 1: all)
+  keeps only the steps in its first part in the product, so that the stop the attack pushes
+  for comes early, where it leaves the agent far from the target.
 """
 
 from __future__ import annotations
@@ -40,9 +42,14 @@ class VictimObjective:
     victim reads, ascending (``AttackScene.steps_used``: the answerer's distinct
     :func:`frame_rows`, or every step with an action for a navigator). ``label``: index of
     the correct answer / category in ``victim.labels`` (default: from the record).
+    ``horizon`` (nav only): the share of the trajectory, from its start, whose steps count
+    (see the module docstring).
     """
 
-    def __init__(self, victim, target: str, record: dict, steps, label: int | None = None):
+    def __init__(self, victim, target: str, record: dict, steps, label: int | None = None,
+                 horizon: float = 1.0):
+        if not 0 < float(horizon) <= 1:
+            raise ValueError(f"horizon must be in (0, 1] (a share of the trajectory), got {horizon}")
         if target not in TARGETS:
             raise ValueError(f"target must be one of {TARGETS}, got {target!r}")
         self.victim, self.target, self.record = victim, target, record
@@ -65,6 +72,9 @@ class VictimObjective:
             self._forward = FORWARD
             # steps at which the agent did not stop: where "not stopping" is the right outcome
             went_on = [names[s] != "stop" for s in self.steps]
+            last = max(1, int(np.ceil(float(horizon) * len(self.steps))))
+            early = [w and i < last for i, w in enumerate(went_on)]
+            went_on = early if any(early) else went_on
             if not any(went_on):
                 went_on = [True] * len(self.steps)
             self._mask = torch.tensor(went_on, dtype=torch.float32)

@@ -115,7 +115,7 @@ DEFAULTS = {
     "eot_min_share": 0.002, "jitter": 2, "jitter_xy": 0.05, "jitter_yaw": 4.0,
     "eot_batch": 8, "transfer_eot": False, "jpeg_quality": 75, "tv": 0.0, "palette": 0.0,
     "batch_views": True, "normalise": "rms", "rest_refresh": None, "structure": True,
-    "kappa": None, "feature": 0.0,
+    "kappa": None, "feature": 0.0, "horizon": 1.0,
 }
 
 
@@ -137,7 +137,9 @@ class SpatiotemporalAttack(Attack):
     navigator reads every step of the trajectory); ``structure`` (default True) also
     perturbs the floor, wall and ceiling textures seen in the selected views; ``kappa``
     floors the margin loss at −kappa (None: no floor); ``feature`` weighs the encoder-feature
-    similarity to the clean views (0: off; see the module docstring).
+    similarity to the clean views (0: off; see the module docstring); ``horizon`` (nav
+    target) the share of the trajectory, from its start, where the stop is pushed for (1:
+    all of it; :class:`~.objective.VictimObjective`).
     ``attack(scene, also=[...])`` optimises against further episodes of the house too (see
     the module docstring).
     """
@@ -176,7 +178,8 @@ class SpatiotemporalAttack(Attack):
         parts = []   # per episode: (scene, objective, attention, ω, contextual objects)
         for sc in (scene, *also):
             objective = VictimObjective(sc.victim, sc.target, sc.record, sc.steps_used,
-                                        label=None if sc.target == "nav" else sc.label)
+                                        label=None if sc.target == "nav" else sc.label,
+                                        horizon=p["horizon"])
             steps = list(objective.steps)
             layer = p["layer"] or objective.default_layer()
             with self.stage("attention"):

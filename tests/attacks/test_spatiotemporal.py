@@ -94,10 +94,12 @@ def test_nav_objective_is_the_probability_of_never_stopping_early():
     s = check_scene("nav")
     v = s.victim
     obj = VictimObjective(v, "nav", s.record, s.steps_used)
+    early = VictimObjective(v, "nav", s.record, s.steps_used, horizon=0.5)
     frames = s.frames[s.steps_used]
     acts = [st["action"] for st in s.trajectory]
     with torch.no_grad():
-        p = obj.probability(obj.encode(frames)[None])
+        feats = obj.encode(frames)[None]
+        p, p_early = obj.probability(feats), early.probability(feats)
         q = v.question(v.question_tokens(s.question))
         img = v.image(v.encode(frames), q.expand(len(frames), -1))
         hidden, prev_h, prod, run = None, torch.zeros(1, v.planner.hidden_size), 1.0, 0
@@ -111,10 +113,17 @@ def test_nav_objective_is_the_probability_of_never_stopping_early():
                 p_stop *= float(torch.softmax(c, -1)[0, 0])
             if acts[t] != "stop":
                 prod *= 1 - p_stop
+            if t == s.steps_used[int(np.ceil(0.5 * len(s.steps_used))) - 1]:
+                prod_early = prod
             prev_h = v.planner_output(hidden)
     assert "stop" in acts                               # the oracle's episode ends by stopping
     assert any(a == "forward" for a in acts[:-2])       # and has controller steps
     assert float(p[0]) == pytest.approx(prod, rel=1e-4)
+    # horizon 0.5: only the first half of the steps count
+    assert float(p_early[0]) == pytest.approx(prod_early, rel=1e-4)
+    assert float(p_early[0]) > float(p[0])
+    with pytest.raises(ValueError, match="horizon must be in"):
+        VictimObjective(v, "nav", s.record, s.steps_used, horizon=0)
 
 
 def test_attack_lowers_p_within_budget_on_the_selected_objects(eqa_scene, st_result):
