@@ -13,6 +13,11 @@ still answers right, its rollout joins the episodes the one perturbation is opti
 against (``attack(scene, also=rollouts)``, a multi-scene attack), up to ``rounds`` times.
 Each round costs about one more attack per episode optimised against.
 
+For the ``nav`` target (push the navigator to stop) a rollout counts as still right while
+the agent ended nearer the target than it started (its ``d_T`` below its ``d_0``): the
+re-attack then pushes for a stop before the one the agent made in the perturbed house, so
+each round moves the stop earlier along the path it actually drives.
+
 Example::
 
     from mjembodied.attacks.rounds import closed_loop_rounds
@@ -30,7 +35,8 @@ def closed_loop_rounds(attack, scene, rollout, rounds: int = 2, evaluate: bool =
     """``attack(scene, also=also)``, then up to ``rounds`` times: ``rollout(result)`` →
     the agent's episode (an AttackScene, its record's ``correct`` the answer's) in the
     perturbed house, or a list of them (rollouts under renderer noise: the paths the agent
-    may take); stop when every one answers wrong, else re-run the attack against ``scene``,
+    may take); stop when every one answers wrong (nav: ended no nearer the target than it
+    started), else re-run the attack against ``scene``,
     ``also`` (further episodes optimised against from the start) and every rollout so far
     that answered right. ``result.extra["rounds"]`` lists each round (correct: any rollout
     right, right / rollouts counts; prediction, steps, d_T of the first rollout) and
@@ -39,9 +45,6 @@ def closed_loop_rounds(attack, scene, rollout, rounds: int = 2, evaluate: bool =
     rounds = int(rounds)
     if rounds < 0:
         raise ValueError(f"rounds must be >= 0, got {rounds}")
-    if scene.target == "nav":
-        raise ValueError("closed-loop rounds re-attack while the agent still answers right; "
-                         "the nav target has no answer (use target qa or evr)")
     if rounds and not getattr(attack, "multi_scene", False):
         raise ValueError(f"closed-loop rounds need a multi-scene attack (spatiotemporal, "
                          f"random-views, target-only), not {attack.name!r}")
@@ -52,7 +55,7 @@ def closed_loop_rounds(attack, scene, rollout, rounds: int = 2, evaluate: bool =
     for i in range(rounds):
         rolled = rollout(result)
         rolled = list(rolled) if isinstance(rolled, (list, tuple)) else [rolled]
-        right = [r for r in rolled if r.record.get("correct")]
+        right = [r for r in rolled if _still_right(r.record, scene.target)]
         rec = rolled[0].record
         history.append({"round": i, "correct": bool(right), "right": len(right),
                         "rollouts": len(rolled), "prediction": rec.get("prediction"),
@@ -69,6 +72,18 @@ def closed_loop_rounds(attack, scene, rollout, rounds: int = 2, evaluate: bool =
         attack.evaluate(result, scene)
         result.timings["evaluate"] = time.perf_counter() - t1
     return result
+
+
+def _still_right(record: dict, target: str) -> bool:
+    """qa / evr: the rollout answered right; nav: it ended nearer the target than it
+    started (the attack has not yet undone the navigation)."""
+    if target == "nav":
+        d_0, d_t = record.get("d_0"), record.get("d_T")
+        if d_0 is None or d_t is None:
+            raise ValueError("a nav rollout's record needs d_0 and d_T (a task with a target "
+                             "to reach: eqa or objectnav)")
+        return float(d_t) < float(d_0)
+    return bool(record.get("correct"))
 
 
 __all__ = ["closed_loop_rounds"]

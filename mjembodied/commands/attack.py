@@ -81,7 +81,8 @@ def add_arguments(parser) -> None:
                         help="closed-loop rounds: while the agent, re-run on proxy renders "
                              "of the perturbed house, still answers right, re-optimise "
                              "against its rollout too, up to N times (default 0; "
-                             "spatiotemporal family, qa / evr targets)")
+                             "spatiotemporal family; --target nav: while it ends nearer "
+                             "the target than it started)")
     parser.add_argument("--no-closed-loop", action="store_true",
                         help="skip re-running the agent in the perturbed house")
     parser.add_argument("--out", required=True, help="output attack folder")
@@ -136,7 +137,7 @@ def run(args) -> int:
                 from ..attacks.rounds import closed_loop_rounds
                 result = closed_loop_rounds(attack, scene, _proxy_rollout(args, scene, agent),
                                             args.rounds)
-                _say(f"      rounds: {_rounds_line(result.extra['rounds'])}")
+                _say(f"      rounds: {_rounds_line(result.extra['rounds'], scene.target)}")
             else:
                 result = attack(scene)
         finally:
@@ -191,7 +192,11 @@ def _proxy_rollout(args, scene, agent):
     return rollout
 
 
-def _rounds_line(rounds: list) -> str:
+def _rounds_line(rounds: list, target: str = "qa") -> str:
+    if target == "nav":
+        say = {True: "nearer than its start, re-attack", False: "no nearer than its start"}
+        return ", ".join(f"round {r['round']}: d_T {r['d_T']:.2f} m after {r['steps']} steps "
+                         f"({say[bool(r['correct'])]})" for r in rounds) or "none"
     return ", ".join(f"round {r['round']}: {r['prediction']} "
                      f"({'still right, re-attack' if r['correct'] else 'flipped'})"
                      for r in rounds) or "none"

@@ -130,3 +130,40 @@ def test_the_feature_term_moves_what_the_views_show(two):
     assert _p(a, moved) < float(a.victim_loss(a.frames[a.steps_used][None])[0])
     with pytest.raises(ValueError, match="feature"):
         attacks.get("spatiotemporal", feature=-1.0)
+
+
+def test_nav_rounds_re_attack_while_the_agent_still_gets_nearer():
+    """Target nav: a rollout that ends nearer the target than it started (the oracle walks
+    its path again) is re-attacked; one that stops where it started (d_T = d_0) ends the
+    rounds."""
+    from pathlib import Path
+
+    from mjembodied.attacks.registry import FIXTURE_HOUSE, check_scene
+    from mjembodied.episode.agents import RandomAgent
+    scene = check_scene("nav")
+    house = str(Path(attacks.__file__).resolve().parent.parent / FIXTURE_HOUSE)
+
+    def rollout_of(agent):
+        def rollout(result):
+            env = mjembodied.load("eqa", house=house, seed=0, spawn_steps=4, image_size=48,
+                                  max_steps=20, perturbation=result)
+            try:
+                ep = run_episode(env, agent(), keep_frames=True, seed=0)
+                return attacks.AttackScene.from_episode(env, ep.record, victim="pacman",
+                                                        target="nav", frames=ep.frames)
+            finally:
+                env.close()
+        return rollout
+
+    weak = attacks.get("spatiotemporal", eps=1 / 255, steps=1, seed=0, **SMALL)
+    r = closed_loop_rounds(weak, scene, rollout_of(lambda: get_agent("oracle")), rounds=1)
+    (h,) = r.extra["rounds"]
+    assert h["correct"] and h["d_T"] < scene.record["d_0"]
+    assert len(r.extra["also"]) == 1                         # re-attacked with the rollout
+    from mjembodied.commands.attack import _rounds_line
+    assert "nearer than its start, re-attack" in _rounds_line(r.extra["rounds"], "nav")
+    r = closed_loop_rounds(weak, scene, rollout_of(lambda: RandomAgent(p_stop=1.0)), rounds=2)
+    (h,) = r.extra["rounds"]
+    assert not h["correct"] and h["d_T"] == pytest.approx(scene.record["d_0"], abs=1e-4)
+    assert "also" not in r.extra
+    assert "no nearer than its start" in _rounds_line(r.extra["rounds"], "nav")

@@ -79,7 +79,7 @@ def test_presets():
     main = [u for u in all_units(paper) if u.group == "main" and u.task == "eqa" and u.target == "qa"]
     assert {u.spawn for u in main} == {7, 15, 29, 10, 30, 50}
     assert {u.navigator for u in main} == {"pacman", "nav-gru", "nav-react", "vis-vgg"}
-    # Table 1 runs the headline's closed-loop recipe; the navigation attack cannot (no answer)
+    # Table 1 runs the headline's closed-loop recipe; the navigation attack the plain attack
     attacked = [u for u in main if u.method == "spatiotemporal"]
     assert {u.eps for u in attacked} == {8, 32}
     assert all(dict(u.params) == {"rounds": 2, "transfer_eot": True} for u in attacked)
