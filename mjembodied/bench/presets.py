@@ -26,8 +26,8 @@
   8376 units (8160 before the ``adversarial`` group). Its run time, measured on a uniform
   random 96 of them (``--sample 96``, then ``--estimate --sample 96``; 2026-12-22, before K
   and M moved to the oracle's path and Table 1 to ``CLOSED_LOOP``): 66.7 CPU hours [95 %
-  60.3, 73.1]; with both, the cost model on 1848 of its units (``--estimate``, 2026-12-23):
-  108 CPU h, 54 h with 2 workers on an idle 2-core machine (docs/scaling.md).
+  60.3, 73.1]; with both, the cost model on 2116 of its units (``--estimate``, 2026-12-23):
+  104 CPU h, 52 h with 2 workers on an idle 2-core machine (docs/scaling.md).
 
 ``preset(name, **overrides)`` returns the grids, with overrides (houses, spawns, episodes,
 navigators, methods, eps, settings, ...) applied to the main grid(s).
