@@ -49,7 +49,8 @@ class VictimObjective:
     def __init__(self, victim, target: str, record: dict, steps, label: int | None = None,
                  horizon: float = 1.0):
         if not 0 < float(horizon) <= 1:
-            raise ValueError(f"horizon must be in (0, 1] (a share of the trajectory), got {horizon}")
+            raise ValueError(f"horizon must be in (0, 1] (a share of the trajectory), "
+                             f"got {horizon}")
         if target not in TARGETS:
             raise ValueError(f"target must be one of {TARGETS}, got {target!r}")
         self.victim, self.target, self.record = victim, target, record
