@@ -193,13 +193,14 @@ def _proxy_rollout(args, scene, agent):
 
 
 def _rounds_line(rounds: list, target: str = "qa") -> str:
-    if target == "nav":
-        say = {True: "nearer than its start, re-attack", False: "no nearer than its start"}
-        return ", ".join(f"round {r['round']}: d_T {r['d_T']:.2f} m after {r['steps']} steps "
-                         f"({say[bool(r['correct'])]})" for r in rounds) or "none"
-    return ", ".join(f"round {r['round']}: {r['prediction']} "
-                     f"({'still right, re-attack' if r['correct'] else 'flipped'})"
-                     for r in rounds) or "none"
+    def one(r):
+        if target == "nav":
+            state = "nearer than its start, re-attack" if r["correct"] else \
+                "no nearer than its start"
+            return f"round {r['round']}: d_T {r['d_T']:.2f} m after {r['steps']} steps ({state})"
+        state = "still right, re-attack" if r["correct"] else "flipped"
+        return f"round {r['round']}: {r['prediction']} ({state})"
+    return ", ".join(one(r) for r in rounds) or "none"
 
 
 def _say(text: str) -> None:
