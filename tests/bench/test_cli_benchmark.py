@@ -37,7 +37,7 @@ def test_a_group_of_a_preset_keeps_its_units_keys():
     from mjembodied.bench.grid import all_units
     whole = {u.key for u in all_units(_grids("--preset", "paper"))}
     part = all_units(_grids("--preset", "paper", "--group", "generalisation,k"))
-    assert {u.group for u in part} == {"generalisation", "k"} and len(part) == 48 + 144
+    assert {u.group for u in part} == {"generalisation", "k"} and len(part) == 72 + 144
     assert {u.key for u in part} <= whole
 
 
