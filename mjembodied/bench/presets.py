@@ -83,14 +83,13 @@ def _paper() -> list[Grid]:
              methods=("clean", "spatiotemporal"), eps=(32,), group="main", **main),
     ]
     abl = dict(houses=houses[:12], episodes=2, navigators=("pacman",), settings=("own",))
+    gen = dict(task="eqa", spawns=(15,), methods=("spatiotemporal",), eps=(32,),
+               gen_questions=3, gen_starts=3, group="generalisation", **abl)
     grids += [
-        Grid(task="eqa", spawns=(15,), methods=("spatiotemporal",), eps=(32,),
-             gen_questions=3, gen_starts=3, group="generalisation", **abl),
+        Grid(**gen),
         # the generalising attack: the same perturbation also optimised against the
         # question's clean episodes from 4 other (training) start points
-        Grid(task="eqa", spawns=(15,), methods=("spatiotemporal",), eps=(32,),
-             params={"spatiotemporal": {"also_starts": 4}}, gen_questions=3, gen_starts=3,
-             group="generalisation", **abl),
+        Grid(params={"spatiotemporal": {"also_starts": 4}}, **gen),
         Grid(task="eqa", spawns=(15,), methods=("spatiotemporal",), eps=(4, 8, 16, 32),
              group="eps", **abl),
         # K and M on the oracle's path at 8/255: PACMAN answers a third right at T-15 and
