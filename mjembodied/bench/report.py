@@ -448,9 +448,9 @@ def _ablations(res, out) -> list[str]:
                 for g in groups]
     sweeps = _main_sweeps(res)
     several = len({model for _, model, _ in sweeps}) > 1
-    sections += [(f"main_{key}" + (f"_{i}" if several else ""),
+    sections += [(f"main_{key}" + (f"_{_slug(model)}" if several else ""),
                   f"{key} — swept in the main grid" + (f" ({model})" if several else ""), key, cells)
-                 for i, (key, model, cells) in enumerate(sweeps)]
+                 for key, model, cells in sweeps]
     if not sections:
         return lines + ["Not run in this benchmark (`--preset paper` runs K, M, ε, texture vs "
                         "shape, PNG vs JPEG and transfer_eot; `--sweep METHOD.KEY=V1,V2,...` "
@@ -503,6 +503,11 @@ def _main_sweeps(res) -> list[tuple[str, str, list]]:
         out += [(key, name, [c for c in mine if c["label"] in labs or c["label"] == CLEAN])
                 for key, labs in chosen.items()]
     return out
+
+
+def _slug(name: str) -> str:
+    """A file-name-safe form of a model name: ``eqa/qa, nav-gru + qa`` -> ``eqa-qa-nav-gru-qa``."""
+    return re.sub(r"[^a-z0-9]+", "-", name.lower()).strip("-")
 
 
 def _without(label: str, key: str) -> str:

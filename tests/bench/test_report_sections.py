@@ -15,8 +15,8 @@ def _entry(correct):
 
 
 def _row(group, method="spatiotemporal", params=None, eps=32, settings=("own",),
-         runs=None, status="ok", **extra):
-    spec = UnitSpec.make(house="h", seed=0, spawn=15, method=method,
+         runs=None, status="ok", navigator="pacman", **extra):
+    spec = UnitSpec.make(house="h", seed=0, spawn=15, navigator=navigator, method=method,
                          eps=0 if method == "clean" else eps, params=params or {},
                          settings=settings, group=group)
     return {"key": spec.key, "episode_key": spec.episode_key(), "label": spec.label(),
@@ -26,12 +26,12 @@ def _row(group, method="spatiotemporal", params=None, eps=32, settings=("own",),
             "open_loop": {}, "timing": {"wall_s": 1.0, "cpu_s": 1.0, "stages": {}}} | extra
 
 
-def _own(correct, white=None, **more):
-    runs = {"own": {"pacman": _entry(correct)}}
+def _own(correct, white=None, navigator="pacman", **more):
+    runs = {"own": {navigator: _entry(correct)}}
     if white is not None:
-        runs["white"] = {"pacman": _entry(white)}
+        runs["white"] = {navigator: _entry(white)}
     for setting, ok in more.items():
-        runs[setting] = {"pacman": _entry(ok)}
+        runs[setting] = {navigator: _entry(ok)}
     return runs
 
 
@@ -116,3 +116,19 @@ def test_a_sweep_of_the_main_grid_gets_its_table_and_figure(tmp_path):
     assert "meshadv" not in section
     assert "![main_m ablation](ablation_main_m.png)" in m
     assert (tmp_path / "ablation_main_m.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_a_main_sweep_per_source_navigator_gets_a_figure_named_by_it(tmp_path):
+    store = ResultsStore(tmp_path)
+    for nav in ("pacman", "nav-gru"):
+        for method, eps, ok in (("clean", 0, True), ("spatiotemporal", 32, False),
+                                ("spatiotemporal", 8, True)):
+            store.append(_row("main", method, eps=eps, navigator=nav,
+                              runs=_own(ok, ok, navigator=nav)))
+    finish(tmp_path, units=None)
+    section = (tmp_path / "report.md").read_text().split("## 5.")[1]
+    for nav in ("pacman", "nav-gru"):
+        assert f"### eps — swept in the main grid (eqa/qa, {nav} + qa)" in section
+        name = f"ablation_main_eps_eqa-qa-{nav}-qa.png"
+        assert f"]({name})" in section
+        assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
