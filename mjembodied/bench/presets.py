@@ -28,9 +28,8 @@
   8400 units (8160 before the ``adversarial`` group and the generalising attack). Its run
   time, measured on a uniform random 96 of them (``--sample 96``, then ``--estimate
   --sample 96``; 2026-12-22, before K and M moved to the oracle's path and Table 1 to
-  ``CLOSED_LOOP``): 66.7 CPU hours [95 % 60.3, 73.1]; with both, the cost model on 5808 of
-  its units (``--estimate``, 2026-12-24): 81.6 CPU h, 41 h with 2 workers on an idle 2-core
-  machine (docs/scaling.md).
+  ``CLOSED_LOOP``): 66.7 CPU hours [95 % 60.3, 73.1]; with both, ``--estimate`` prices it
+  from the rows run so far (its current figure: docs/scaling.md).
 
 ``preset(name, **overrides)`` returns the grids, with overrides (houses, spawns, episodes,
 navigators, methods, eps, settings, ...) applied to the main grid(s).
