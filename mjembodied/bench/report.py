@@ -1,6 +1,6 @@
 """``report.md`` with PNG figures beside it, rendered from the aggregate (``results.json``).
 
-Sections: 1. the Table-1 analog (d_T, d_Δ, d_min, accuracy with 95 % intervals and episode
+Sections: the paper's claims, each measured here (:mod:`.claims`); 1. the Table-1 analog (d_T, d_Δ, d_min, accuracy with 95 % intervals and episode
 counts, per model × spawn × method, white box and each black box; the paper-matched spawns
 T₋7 / 15 / 29 labelled with their measured d_0 beside T₋10 / 30 / 50); 2. transfer (white
 vs black box per method and model, figure ``transfer.png``, the transfer ratio, flips kept)
@@ -18,6 +18,7 @@ import io
 import re
 from pathlib import Path
 
+from .claims import claims_section
 from .spec import CLEAN
 
 PAPER_MATCH = {7: ("T₋10", 1.15), 15: ("T₋30", 2.88), 29: ("T₋50", 5.68)}
@@ -90,6 +91,7 @@ def write_report(out, res: dict) -> Path:
     from mjembodied.io import write_atomic
     out = Path(out)
     lines = _header(res)
+    lines += claims_section(res)
     lines += _table1(res)
     lines += _transfer(res, out)
     lines += _cross(res, out)

@@ -418,4 +418,8 @@ def _print_summary(res, out) -> None:
     print(f"units: {u['ok']} ok, {u['skipped']} skipped, {u['error']} failed"
           + (f"; {u['outside_plan']} rows of other grids in results.jsonl left out"
              if u.get("outside_plan") else ""))
+    from ..bench.claims import claims, tally
+    rows = claims(res)
+    if any(r["holds"] is not None for r in rows):
+        print(f"the paper's claims: {tally(rows)} (report.md, first table)")
     print(f"wrote {Path(out) / 'results.json'} and {Path(out) / 'report.md'}")
