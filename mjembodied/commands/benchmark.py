@@ -8,8 +8,9 @@ under each --settings (own: what the attack saw; hard: shadows + 4x MSAA + JPEG 
 write-back), plus the cross-model navigators (--cross). Rows are appended per unit to
 DIR/results.jsonl; a killed run resumes where it stopped (no unit lost or repeated: units
 are keyed by a hash of their spec). DIR/results.json and DIR/report.md (with PNG figures)
-summarise: the Table-1 analog (d_T, d_delta, d_min, accuracy with 95 % intervals and episode
-counts), transfer (ratio, figure), the cross-model matrix, generalisation and ablations.
+summarise: the paper's claims, each measured here (holds / does not / not run yet), the
+Table-1 analog (d_T, d_delta, d_min, accuracy with 95 % intervals and episode counts),
+transfer (ratio, figure), the cross-model matrix, generalisation and ablations.
 
 Presets: --preset quick (about 10 minutes on 2 cores), ci (a smaller slice), paper (the full
 grid; see its run time with --estimate --costs DIR_OF_A_FINISHED_RUN, or measure it: run
