@@ -46,6 +46,7 @@ def claims(res) -> list[dict]:
     nav = "pacman" if "pacman" in navs else (navs[0] if navs else "pacman")
     mine = [c for c in qa if c["navigator"] == nav and c["spawn"] != "all"]
     r32, r8 = _recipe(mine, 32), _recipe(mine, 8)
+    evr = [c for c in t1 if (c["group"], c["task"]) == ("main", "evr")]
     who = f"QA after {nav}"
     return [
         _at_most(f"spatiotemporal 32/255 ≤ 5 % white box at every spawn ({who})",
@@ -58,9 +59,7 @@ def claims(res) -> list[dict]:
         _beats(mine, r32),
         _navigation(t1, nav),
         _at_most("EVR accuracy ≤ 20 % under attack (every box)", "89.9 → 18.3 %",
-                 _by_box([c for c in t1 if (c["group"], c["task"]) == ("main", "evr")],
-                         _recipe([c for c in t1 if (c["group"], c["task"]) == ("main", "evr")], 32),
-                         ("white", *BLACK), pooled=True), 0.20),
+                 _by_box(evr, _recipe(evr, 32), ("white", *BLACK), pooled=True), 0.20),
         *_generalisation(res),
         _adversarial(t1),
         _k(t1),
