@@ -9,7 +9,6 @@ the budget (``transfer_eot=true`` first on a tie)."""
 
 from __future__ import annotations
 
-import re
 from collections import Counter
 
 from .presets import PAPER_SPAWNS
@@ -43,7 +42,7 @@ def claims(res) -> list[dict]:
     t1 = res["table1"]
     qa = [c for c in t1 if (c["group"], c["task"], c["target"]) == ("main", "eqa", "qa")]
     navs = list(dict.fromkeys(c["navigator"] for c in qa))
-    nav = "pacman" if "pacman" in navs else (navs[0] if navs else "pacman")
+    nav = "pacman" if "pacman" in navs or not navs else navs[0]
     mine = [c for c in qa if c["navigator"] == nav and c["spawn"] != "all"]
     r32, r8 = _recipe(mine, 32), _recipe(mine, 8)
     evr = [c for c in t1 if (c["group"], c["task"]) == ("main", "evr")]
@@ -66,17 +65,15 @@ def claims(res) -> list[dict]:
     ]
 
 
-def _recipe(cells, eps) -> str | None:
-    counts = Counter(c["label"] for c in cells if c["method"] == "spatiotemporal" and c["eps"] == eps)
+def _recipe(cells, eps=None, method="spatiotemporal") -> str | None:
+    """The label of ``method`` (at budget ``eps``; any when None) with the most cells."""
+    counts = Counter(c["label"] for c in cells
+                     if c["method"] == method and eps in (None, c["eps"]))
     return max(counts, key=lambda lab: (counts[lab], "transfer_eot=true" in lab)) if counts else None
 
 
 def _p(a) -> str:
     return f"{100 * a['p']:.1f}"
-
-
-def _spawns(cells) -> list:
-    return sorted({c["spawn"] for c in cells if c["spawn"] != "all"})
 
 
 def _by_box(cells, label, boxes, pooled=False) -> dict:
@@ -87,7 +84,7 @@ def _by_box(cells, label, boxes, pooled=False) -> dict:
                if label and c["label"] == label and c["box"] == box and c["accuracy"]
                and (c["spawn"] == "all") == pooled]
         if got:
-            out[box] = sorted(got, key=lambda sa: str(sa[0]).zfill(4))
+            out[box] = sorted(got, key=lambda sa: sa[0])
     return out
 
 
@@ -135,7 +132,7 @@ def _beats(cells, label) -> dict:
     acc = {(c["label"], c["spawn"], c["box"]): c["accuracy"] for c in cells if c["accuracy"]}
     parts, ok = [], True
     for method in ("meshadv", "zeng"):
-        other = _recipe_of(cells, method)
+        other = _recipe(cells, method=method)
         margins = [(100 * (acc[(other, s, b)]["p"] - a["p"]), s, b)
                    for (lab, s, b), a in acc.items()
                    if lab == label and (other, s, b) in acc and b in ("white", *BLACK)]
@@ -149,16 +146,11 @@ def _beats(cells, label) -> dict:
     return _row(claim, paper, "; ".join(parts), ok)
 
 
-def _recipe_of(cells, method) -> str | None:
-    counts = Counter(c["label"] for c in cells if c["method"] == method)
-    return counts.most_common(1)[0][0] if counts else None
-
-
 def _navigation(t1, nav) -> dict:
     claim = "navigation attack: d_T at the farthest paper-matched spawn rises by ≥ 1.5 m"
     cells = [c for c in t1 if (c["group"], c["task"], c["target"], c["navigator"])
              == ("main", "eqa", "nav", nav) and c["d_T"]]
-    spawns = [s for s in _spawns(cells) if s in PAPER_SPAWNS]
+    spawns = sorted({c["spawn"] for c in cells} & set(PAPER_SPAWNS))
     label = _recipe(cells, 32)
     if not spawns or not label:
         return _row(claim, "+1.76 m (T₋50)")
@@ -206,11 +198,11 @@ def _adversarial(t1) -> dict:
 
 
 def _k(t1) -> dict:
+    from .report import _ablation_value  # report imports this module
     claim = "K = 3 views attacked within 2 points of the best K"
     cells = [c for c in t1 if c["group"] == "k" and c["spawn"] == "all" and c["box"] == "own"
              and c["method"] == "spatiotemporal" and c["accuracy"]]
-    ks = {int(m.group(1)) if (m := re.search(r"\bk=(\d+)", c["label"])) else 3: c["accuracy"]
-          for c in cells}
+    ks = {int(_ablation_value("k", c)): c["accuracy"] for c in cells}
     if 3 not in ks or len(ks) < 2:
         return _row(claim, "K = 3 near optimal")
     best = min(ks, key=lambda k: (ks[k]["p"], k))
